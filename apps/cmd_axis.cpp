@@ -19,13 +19,11 @@ namespace slidemap::app {
 namespace {
 
 // The one string -> method table (the core selects by enum).
-const std::map<std::string, AxisMethod> kMethodNames = {
-    {"projection", AxisMethod::projection},
-    {"pca", AxisMethod::pca},
-    {"spline", AxisMethod::spline},
-    {"slices", AxisMethod::slices},
-    {"hough", AxisMethod::hough},
-};
+const std::map<std::string, AxisMethod> kMethodNames = [] {
+  std::map<std::string, AxisMethod> names;
+  for (AxisMethod m : kAxisMethods) names.emplace(method_name(m), m);
+  return names;
+}();
 
 nlohmann::ordered_json vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 

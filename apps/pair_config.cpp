@@ -60,11 +60,11 @@ struct EnumNames {
   }
 };
 
-const EnumNames<AxisMethod> kAxisMethods{{{AxisMethod::projection, "projection"},
-                                          {AxisMethod::pca, "pca"},
-                                          {AxisMethod::spline, "spline"},
-                                          {AxisMethod::slices, "slices"},
-                                          {AxisMethod::hough, "hough"}}};
+const EnumNames<AxisMethod> kAxisMethodNames = [] {
+  EnumNames<AxisMethod> e;
+  for (AxisMethod m : kAxisMethods) e.names.emplace_back(m, method_name(m));
+  return e;
+}();
 const EnumNames<SlideImageConfig::Blur> kBlur{{{SlideImageConfig::Blur::None, "none"},
                                                {SlideImageConfig::Blur::PerPoint, "per_point"},
                                                {SlideImageConfig::Blur::PerImage, "per_image"},
@@ -98,7 +98,7 @@ const EnumNames<OverlapMode> kOverlap{{{OverlapMode::None, "none"},
 
 const std::map<std::string, Entry>& entries() {
   static const std::map<std::string, Entry> table = {
-      SM_ENUM("axis.method", axis_method, kAxisMethods),
+      SM_ENUM("axis.method", axis_method, kAxisMethodNames),
       SM_NUM("slide.images.box_spacing_m", fusion.slide.images.box_spacing_m),
       SM_NUM("slide.images.box_length_m", fusion.slide.images.box_length_m),
       SM_NUM("slide.images.max_radius_m", fusion.slide.images.max_radius_m),

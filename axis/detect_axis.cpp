@@ -27,6 +27,12 @@ const char* method_name(AxisMethod m) {
   return "unknown";
 }
 
+std::optional<AxisMethod> axis_method_from_name(std::string_view name) {
+  for (AxisMethod m : kAxisMethods)
+    if (name == method_name(m)) return m;
+  return std::nullopt;
+}
+
 void AxisConfig::set_assess(const AxisAssessConfig& a) {
   projection.assess = a;
   pca.assess = a;

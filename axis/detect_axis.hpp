@@ -8,10 +8,18 @@
 #include "axis/slices_axis.hpp"
 #include "axis/spline_axis.hpp"
 
+#include <optional>
+#include <string_view>
+
 namespace slidemap {
 
 enum class AxisMethod { projection, pca, spline, slices, hough };
+/// Every detector, in enum order (experiment drivers and the command line iterate over this).
+inline constexpr AxisMethod kAxisMethods[] = {AxisMethod::projection, AxisMethod::pca, AxisMethod::spline,
+                                              AxisMethod::slices, AxisMethod::hough};
 const char* method_name(AxisMethod m);
+/// The inverse of method_name; nullopt for an unknown name.
+std::optional<AxisMethod> axis_method_from_name(std::string_view name);
 
 struct AxisConfig {
   ProjectionAxisConfig projection;
