@@ -11,6 +11,8 @@ add_library(slidemap_axis
   slicing.cpp
   slices_axis.cpp
   hough_axis.cpp
+  station_refine.cpp
+  walls_axis.cpp
   detect_axis.cpp
 )
 target_include_directories(slidemap_axis PUBLIC ${SLIDEMAP_INCLUDE_ROOT})

@@ -23,6 +23,7 @@ const char* method_name(AxisMethod m) {
     case AxisMethod::spline: return "spline";
     case AxisMethod::slices: return "slices";
     case AxisMethod::hough: return "hough";
+    case AxisMethod::walls: return "walls";
   }
   return "unknown";
 }
@@ -39,6 +40,7 @@ void AxisConfig::set_assess(const AxisAssessConfig& a) {
   spline.assess = a;
   slices.assess = a;
   hough.assess = a;
+  walls.assess = a;
 }
 
 AxisResult detect_axis(const PointCloud& cloud, AxisMethod method, const AxisConfig& config) {
@@ -48,6 +50,7 @@ AxisResult detect_axis(const PointCloud& cloud, AxisMethod method, const AxisCon
     case AxisMethod::spline: return detect_axis_spline(cloud, config.spline);
     case AxisMethod::slices: return detect_axis_slices(cloud, config.slices);
     case AxisMethod::hough: return detect_axis_hough(cloud, config.hough);
+    case AxisMethod::walls: return detect_axis_walls(cloud, config.walls);
   }
   throw Error("method", "unknown axis method");
 }

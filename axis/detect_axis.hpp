@@ -7,16 +7,17 @@
 #include "axis/projection_axis.hpp"
 #include "axis/slices_axis.hpp"
 #include "axis/spline_axis.hpp"
+#include "axis/walls_axis.hpp"
 
 #include <optional>
 #include <string_view>
 
 namespace slidemap {
 
-enum class AxisMethod { projection, pca, spline, slices, hough };
+enum class AxisMethod { projection, pca, spline, slices, hough, walls };
 /// Every detector, in enum order (experiment drivers and the command line iterate over this).
 inline constexpr AxisMethod kAxisMethods[] = {AxisMethod::projection, AxisMethod::pca, AxisMethod::spline,
-                                              AxisMethod::slices, AxisMethod::hough};
+                                              AxisMethod::slices, AxisMethod::hough, AxisMethod::walls};
 const char* method_name(AxisMethod m);
 /// The inverse of method_name; nullopt for an unknown name.
 std::optional<AxisMethod> axis_method_from_name(std::string_view name);
@@ -27,6 +28,7 @@ struct AxisConfig {
   SplineAxisConfig spline;
   SlicesAxisConfig slices;
   HoughAxisConfig hough;
+  WallsAxisConfig walls;
   /// Sets the shared assessment settings (gravity, voxel, branches) of every detector at once.
   void set_assess(const AxisAssessConfig& a);
 };

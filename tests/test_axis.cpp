@@ -212,7 +212,7 @@ TEST(CrossSection, CircleRansacIgnoresClutter) {
 // Every detector.
 
 const AxisMethod kMethods[] = {AxisMethod::projection, AxisMethod::pca, AxisMethod::spline, AxisMethod::slices,
-                               AxisMethod::hough};
+                               AxisMethod::hough, AxisMethod::walls};
 
 class Detector : public ::testing::TestWithParam<AxisMethod> {};
 
@@ -385,7 +385,7 @@ AxisDistance score(const std::vector<SimScan>& scans, AxisMethod m, const char* 
 }
 
 bool robust(AxisMethod m) {
-  return m == AxisMethod::slices || m == AxisMethod::spline || m == AxisMethod::hough;
+  return m == AxisMethod::slices || m == AxisMethod::spline || m == AxisMethod::hough || m == AxisMethod::walls;
 }
 
 TEST_P(Detector, SimulatedTunnel) {
