@@ -13,7 +13,11 @@ add_library(slidemap_axis
   hough_axis.cpp
   station_refine.cpp
   walls_axis.cpp
+  cylinder_axis.cpp
   detect_axis.cpp
 )
 target_include_directories(slidemap_axis PUBLIC ${SLIDEMAP_INCLUDE_ROOT})
-target_link_libraries(slidemap_axis PUBLIC slidemap_geometry PRIVATE TBB::tbb)
+# CGAL (shape detection, jet normals) is used in cylinder_axis.cpp only; jets need its Eigen support.
+include(CGAL_Eigen3_support)
+include(CGAL_TBB_support)
+target_link_libraries(slidemap_axis PUBLIC slidemap_geometry PRIVATE TBB::tbb CGAL::CGAL CGAL::Eigen3_support CGAL::TBB_support)

@@ -24,6 +24,7 @@ const char* method_name(AxisMethod m) {
     case AxisMethod::slices: return "slices";
     case AxisMethod::hough: return "hough";
     case AxisMethod::walls: return "walls";
+    case AxisMethod::cylinder: return "cylinder";
   }
   return "unknown";
 }
@@ -41,6 +42,7 @@ void AxisConfig::set_assess(const AxisAssessConfig& a) {
   slices.assess = a;
   hough.assess = a;
   walls.assess = a;
+  cylinder.assess = a;
 }
 
 AxisResult detect_axis(const PointCloud& cloud, AxisMethod method, const AxisConfig& config) {
@@ -51,6 +53,7 @@ AxisResult detect_axis(const PointCloud& cloud, AxisMethod method, const AxisCon
     case AxisMethod::slices: return detect_axis_slices(cloud, config.slices);
     case AxisMethod::hough: return detect_axis_hough(cloud, config.hough);
     case AxisMethod::walls: return detect_axis_walls(cloud, config.walls);
+    case AxisMethod::cylinder: return detect_axis_cylinder(cloud, config.cylinder);
   }
   throw Error("method", "unknown axis method");
 }

@@ -2,6 +2,7 @@
 #pragma once
 /// One entry point for every axis detector, selected by an enum (the string names live in the command
 /// line only).
+#include "axis/cylinder_axis.hpp"
 #include "axis/hough_axis.hpp"
 #include "axis/pca_axis.hpp"
 #include "axis/projection_axis.hpp"
@@ -14,10 +15,11 @@
 
 namespace slidemap {
 
-enum class AxisMethod { projection, pca, spline, slices, hough, walls };
+enum class AxisMethod { projection, pca, spline, slices, hough, walls, cylinder };
 /// Every detector, in enum order (experiment drivers and the command line iterate over this).
 inline constexpr AxisMethod kAxisMethods[] = {AxisMethod::projection, AxisMethod::pca, AxisMethod::spline,
-                                              AxisMethod::slices, AxisMethod::hough, AxisMethod::walls};
+                                              AxisMethod::slices, AxisMethod::hough, AxisMethod::walls,
+                                              AxisMethod::cylinder};
 const char* method_name(AxisMethod m);
 /// The inverse of method_name; nullopt for an unknown name.
 std::optional<AxisMethod> axis_method_from_name(std::string_view name);
@@ -29,6 +31,7 @@ struct AxisConfig {
   SlicesAxisConfig slices;
   HoughAxisConfig hough;
   WallsAxisConfig walls;
+  CylinderAxisConfig cylinder;
   /// Sets the shared assessment settings (gravity, voxel, branches) of every detector at once.
   void set_assess(const AxisAssessConfig& a);
 };

@@ -212,7 +212,7 @@ TEST(CrossSection, CircleRansacIgnoresClutter) {
 // Every detector.
 
 const AxisMethod kMethods[] = {AxisMethod::projection, AxisMethod::pca, AxisMethod::spline, AxisMethod::slices,
-                               AxisMethod::hough, AxisMethod::walls};
+                               AxisMethod::hough, AxisMethod::walls, AxisMethod::cylinder};
 
 class Detector : public ::testing::TestWithParam<AxisMethod> {};
 
@@ -385,7 +385,8 @@ AxisDistance score(const std::vector<SimScan>& scans, AxisMethod m, const char* 
 }
 
 bool robust(AxisMethod m) {
-  return m == AxisMethod::slices || m == AxisMethod::spline || m == AxisMethod::hough || m == AxisMethod::walls;
+  return m == AxisMethod::slices || m == AxisMethod::spline || m == AxisMethod::hough || m == AxisMethod::walls ||
+         m == AxisMethod::cylinder;
 }
 
 TEST_P(Detector, SimulatedTunnel) {
