@@ -67,7 +67,7 @@ Command add_register_command(CLI::App& root) {
   app->add_option("--method", opt->method, "icp | slide | fusion | fusion-ndt")
       ->check(CLI::IsMember({"icp", "slide", "fusion", "fusion-ndt"}))
       ->capture_default_str();
-  app->add_option("--init", opt->init, "Initial guess for icp: a 4x4 matrix file or a KITTI pose line");
+  app->add_option("--init", opt->init, "Initial guess: seeds icp; fusion verifies it beside the slide hypotheses. A 4x4 matrix file or a KITTI pose line");
   app->add_option("--config", opt->config, "JSON file of settings (keys as echoed under \"config\" by --json)");
   app->add_option("--set", opt->settings, "One setting key=value (repeatable), e.g. --set slide.images.rot_bins=36");
   app->add_option("--gravity", opt->gravity, "Gravity in the scan frames as x,y,z (default 0,0,-1)");
@@ -129,7 +129,8 @@ Command add_register_command(CLI::App& root) {
             if (method == PairMethod::Fusion || method == PairMethod::FusionNdt)
               out["verification"] = {{"quality", r.verification_quality},
                                      {"hypotheses_tried", r.hypotheses_tried},
-                                     {"hypothesis_chosen", r.hypothesis_chosen}};
+                                     {"hypothesis_chosen", r.hypothesis_chosen},
+                                     {"prior_chosen", r.prior_chosen}};
             if (r.refine) {
               const auto& f = *r.refine;
               out["refine"] = {{"iterations", f.iterations}, {"rmse_m", f.rmse_m},        {"converged", f.converged},

@@ -112,17 +112,30 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
   std::size_t total_pairs = 0;
   for (std::size_t i = 1; i < n; ++i) total_pairs += std::min(k, i);
   std::size_t done = 0;
+  std::vector<double> trusted_quality;  // qualities of the chain's trusted edges so far
   for (std::size_t i = 1; i < n; ++i) {
     const Eigen::Isometry3d pred = i >= 2 ? Eigen::Isometry3d(T[i - 1] * (T[i - 2].inverse() * T[i - 1])) : T[i - 1];
+    double min_q = config.min_quality;
+    if (!trusted_quality.empty()) {
+      std::vector<double> q = trusted_quality;
+      std::nth_element(q.begin(), q.begin() + static_cast<long>(q.size() / 2), q.end());
+      min_q = std::max(min_q, config.relative_quality * q[q.size() / 2]);
+    }
     std::size_t best = 0;
     double best_trust = -2.0;
-    std::vector<std::size_t> trusted;  // candidates of the top class ("ok", quality >= min_quality)
-    for (std::size_t j = i; j-- > i - std::min(k, i);) {
+    std::vector<std::size_t> trusted;  // candidates of the top class ("ok", quality >= min_q)
+    const std::size_t lookback = std::min(i, k + static_cast<std::size_t>(std::max(config.weak_lookback, 0)));
+    for (std::size_t j = i; j-- > i - lookback;) {
+      if (i - j > k && best_trust >= 2.0) break;  // beyond the last k only while nothing is trusted
       std::optional<Eigen::Isometry3d> init;
+      const Eigen::Isometry3d T_j_pred = T[j].inverse() * pred;
       if (config.method == PairMethod::Icp)
-        init = config.icp_init == IcpInit::Identity ? Eigen::Isometry3d::Identity() : Eigen::Isometry3d(T[j].inverse() * pred);
+        init = config.icp_init == IcpInit::Identity ? Eigen::Isometry3d::Identity() : T_j_pred;
+      else if (config.predict_prior && i >= 2 && config.method != PairMethod::Slide)
+        init = T_j_pred;
+      if (i - j > k) ++total_pairs;
       EdgeRecord& e = run_pair(j, i, false, config.method, init, MapProgress{"pairs", ++done, total_pairs, nullptr, false});
-      const double t = trust(e, config.min_quality, config.max_turn_translation_m);
+      const double t = trust(e, min_q, config.max_turn_translation_m);
       if (t >= 2.0) trusted.push_back(out.edges.size() - 1);
       if (t > best_trust) {
         best_trust = t;
@@ -147,6 +160,7 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
       chosen.used = true;
       T[i] = T[chosen.base] * chosen.T_base_scan;
       out.scan_status[i] = best_trust >= 2.0 ? "ok" : "weak";
+      if (best_trust >= 2.0) trusted_quality.push_back(chosen.quality);
     } else {
       T[i] = pred;  // no pair registered: keep moving as before
       out.scan_status[i] = "fallback";

@@ -45,7 +45,16 @@ struct MapConfig {
   PairConfig pair;
   int last_k = 1;                       ///< register each scan to this many previous scans (>= 1)
   IcpInit icp_init = IcpInit::Identity;
-  double min_quality = 0.3;             ///< an edge below this verification quality is not trusted
+  double min_quality = 0.3;             ///< an edge below this verification quality is not trusted ...
+  /// ... nor below this share of the median quality of the chain's trusted edges so far (the level a
+  /// sequence's good registrations reach depends on its scanner and surfaces).
+  double relative_quality = 0.6;
+  /// When none of the last k registrations is trusted, register to up to this many earlier scans too
+  /// (a turnaround: the previous scan looked the other way and barely overlaps).
+  int weak_lookback = 2;
+  /// Fusion methods also verify the constant-velocity prediction as a hypothesis (kept when it fits as
+  /// well as the slide image answer: it settles symmetric halls' flips).
+  bool predict_prior = true;
   /// An edge turning more than 135 deg in yaw while moving further than this (m) is taken for a flipped
   /// slide match and not used (0 = off): a stop-and-scan robot turns in place.
   double max_turn_translation_m = 1.5;

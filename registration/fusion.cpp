@@ -4,11 +4,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <tbb/parallel_for.h>
 #include <tuple>
 
 #include "geometry/error.hpp"
 #include "geometry/stopwatch.hpp"
 #include "geometry/knn_search.hpp"
+#include "geometry/normals.hpp"
 #include <Eigen/Eigenvalues>
 #include "geometry/transform.hpp"
 #include "geometry/voxel_grid.hpp"
@@ -78,6 +80,26 @@ double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const st
   return 1.0 - cost / (c * c * double(sample.size()));
 }
 
+/// A coarse verification score for ranking many hypotheses: the same truncated point-to-plane cost as
+/// plane_fit_quality, against precomputed normals of the downsampled base (one nearest neighbour per
+/// point instead of a PCA), with the truncation c = the voxel size.
+double coarse_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& normals,
+                          const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T, double c) {
+  if (sample.empty()) return 0.0;
+  double cost = 0.0;
+  for (const auto& pf : sample) {
+    const Eigen::Vector3d p = T * pf.cast<double>();
+    const Neighbor nb = index.nearest(p);
+    double r2 = c * c;
+    if (nb.squared_distance_m2 <= 4.0 * c * c && !normals[nb.index].isZero()) {
+      const double r = normals[nb.index].cast<double>().dot(p - base.points[nb.index].cast<double>());
+      r2 = std::min(r * r, c * c);
+    }
+    cost += r2;
+  }
+  return 1.0 - cost / (c * c * double(sample.size()));
+}
+
 /// RMSE of nearest-neighbour distances below `max_d`, and the share of points that had one.
 std::pair<double, double> overlap_fit(const KnnIndex& index, const PointCloud& cloud_new, const Eigen::Isometry3d& T,
                                       double max_d) {
@@ -103,7 +125,8 @@ IcpResult refine_registration(const PointCloud& base, const PointCloud& cloud_ne
 }
 
 FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis, const PointCloud& cloud_new,
-                             const AxisResult& new_axis, const FusionConfig& config) {
+                             const AxisResult& new_axis, const FusionConfig& config,
+                             const std::vector<Eigen::Isometry3d>& priors) {
   const auto t0 = std::chrono::steady_clock::now();
   if (config.overlap_sigma <= 0) throw Error("fusion config", "overlap_sigma must be > 0");
   if (config.refine_voxel_m < 0 || config.max_correction_m < 0) throw Error("fusion config", "sizes must be >= 0");
@@ -197,9 +220,41 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     return t;
   };
 
+  // Priors first: when a prior and a slide hypothesis verify alike, the prior (odometry, the mapper's
+  // prediction) is kept.
   std::vector<Trial> trials;
+  for (const auto& T : priors) trials.push_back(run(T));
+  const std::size_t n_priors = trials.size();
   for (const auto& h : result.slide.hypotheses) trials.push_back(run(h.T_base_new));
-  if (trials.empty()) trials.push_back(run(result.T_base_new_slide));
+  if (trials.size() == n_priors) trials.push_back(run(result.T_base_new_slide));
+  // The sweep's best by the coarse fit, away from the slide hypotheses and from each other.
+  if (config.sweep_refine > 0 && !result.slide.sweep.empty()) {
+    const std::vector<Eigen::Vector3f> base_normals = estimate_normals(base_ds, {12, Eigen::Vector3d::Zero()}).normals;
+    std::vector<Eigen::Vector3f> coarse;
+    const std::size_t cs = std::max<std::size_t>(1, new_ds.size() / 1500);
+    for (std::size_t i = 0; i < new_ds.size(); i += cs) coarse.push_back(new_ds.points[i]);
+    const auto& sw = result.slide.sweep;
+    std::vector<double> score(sw.size());
+    tbb::parallel_for(std::size_t(0), sw.size(), [&](std::size_t k) {
+      score[k] = coarse_fit_quality(base_index, base_ds, base_normals, coarse, sw[k].T_base_new, voxel);
+    });
+    std::vector<std::size_t> order(sw.size());
+    for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return score[a] > score[b]; });
+    std::vector<Eigen::Isometry3d> taken;
+    for (const auto& h : result.slide.hypotheses) taken.push_back(h.T_base_new);
+    for (const auto& T : priors) taken.push_back(T);
+    int added = 0;
+    for (std::size_t k : order) {
+      if (added >= config.sweep_refine) break;
+      bool near = false;
+      for (const auto& T : taken) near = near || pose_error(T, sw[k].T_base_new).translation_m < radius;
+      if (near) continue;
+      taken.push_back(sw[k].T_base_new);
+      trials.push_back(run(sw[k].T_base_new));
+      ++added;
+    }
+  }
   std::size_t best = 0;
   // A later hypothesis must verify clearly better (by 0.02): trials that reach the same alignment keep
   // the slide curve's order.
@@ -210,9 +265,11 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     result.trials.push_back({tr.T_init, tr.refine.T_base_new, tr.share_init, tr.rmse_init, tr.share, tr.rmse,
                              tr.quality_init, tr.quality, tr.refine.converged, tr.failure});
   result.hypothesis_chosen = best;
+  result.prior_chosen = best < n_priors;
   Trial& t = trials[best];
-  if (best != 0) {
-    // A later hypothesis verified better: it becomes the slide answer the refinement is judged against.
+  if (best != n_priors) {
+    // Another hypothesis than the slide curve's best won: it becomes the seed the refinement is judged
+    // against.
     result.T_base_new_slide = t.T_init;
     result.T_base_new = t.T_init;
   }

@@ -38,6 +38,9 @@ struct FusionConfig {
   /// A refinement that moves the estimate farther than this (m; 0 = 2 x tunnel radius) is kept only if
   /// it verifies clearly better (by 0.05) than its seed.
   double max_correction_m = 0.0;
+  /// Sweep hypotheses (slide.sweep_step_m) refined besides the slide ones: the best this many by a
+  /// coarse 3D fit, each at least a tunnel radius from the others and from the slide hypotheses.
+  int sweep_refine = 0;
   DegeneracyConfig degeneracy;
 };
 
@@ -52,7 +55,8 @@ struct FusionTrial {
 
 struct FusionResult {
   Eigen::Isometry3d T_base_new = Eigen::Isometry3d::Identity();  ///< the answer
-  Eigen::Isometry3d T_base_new_slide = Eigen::Isometry3d::Identity();  ///< the slide image answer
+  /// The seed of the kept trial: the slide image answer, or the prior or sweep hypothesis that won.
+  Eigen::Isometry3d T_base_new_slide = Eigen::Isometry3d::Identity();
   SlideRegistrationResult slide;
   IcpResult refine;                 ///< ICP, or NDT's result in the same shape
   bool refinement_accepted = false;
@@ -61,8 +65,9 @@ struct FusionResult {
   DegeneracyReport degeneracy;      ///< of the refinement's Hessian, named relative to the base axis
   Eigen::Vector3d base_axis_direction = Eigen::Vector3d::UnitX();
   std::size_t overlap_base_points = 0, overlap_new_points = 0;
-  std::size_t hypotheses_tried = 0;   ///< slide hypotheses refined and verified
-  std::size_t hypothesis_chosen = 0;  ///< index of the one kept (0 = the slide curve's best)
+  std::size_t hypotheses_tried = 0;   ///< slide hypotheses and priors refined and verified
+  std::size_t hypothesis_chosen = 0;  ///< index into `trials` of the one kept
+  bool prior_chosen = false;          ///< the kept hypothesis is one of the priors
   std::vector<FusionTrial> trials;
   double verification_quality = 0.0;  ///< the answer's point-to-plane verification score, in [0, 1]
   double overlap_rmse_slide_m = 0.0, overlap_rmse_refined_m = 0.0;  ///< fit of the overlap before/after
@@ -70,8 +75,12 @@ struct FusionResult {
   bool registered() const { return slide.registered(); }
 };
 
+/// `priors` are further initial guesses (odometry, a mapping prediction) refined and verified on the
+/// same terms as the slide hypotheses. Trials are ordered priors, slide hypotheses, sweep; a later trial
+/// must verify clearly better (by 0.02) to win, so a prior is kept when it verifies as well.
 FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis, const PointCloud& cloud_new,
-                             const AxisResult& new_axis, const FusionConfig& config = {});
+                             const AxisResult& new_axis, const FusionConfig& config = {},
+                             const std::vector<Eigen::Isometry3d>& priors = {});
 
 /// Refines `T_base_new_init` with ICP or NDT on the given clouds (no overlap isolation), the shared
 /// final step of `register_fusion` and of `slidemap register --method icp`.

@@ -63,7 +63,9 @@ PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, Pa
   } else {
     FusionConfig fc = config.fusion;
     fc.refine = method == PairMethod::FusionNdt ? RefineMethod::Ndt : RefineMethod::Icp;
-    FusionResult f = register_fusion(base, r.base_axis, cloud_new, r.new_axis, fc);
+    std::vector<Eigen::Isometry3d> priors;
+    if (init) priors.push_back(*init);
+    FusionResult f = register_fusion(base, r.base_axis, cloud_new, r.new_axis, fc, priors);
     r.T_base_new = f.T_base_new;
     r.registered = f.registered();
     r.status = f.status;
@@ -72,6 +74,7 @@ PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, Pa
     r.verification_quality = f.verification_quality;
     r.hypotheses_tried = f.hypotheses_tried;
     r.hypothesis_chosen = f.hypothesis_chosen;
+    r.prior_chosen = f.prior_chosen;
     if (f.refine.iterations > 0) {
       r.refine = f.refine;
       r.degeneracy = f.degeneracy;

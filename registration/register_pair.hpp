@@ -43,11 +43,13 @@ struct PairResult {
   double verification_quality = 0.0;   ///< fusion: point-to-plane verification score of the answer, [0, 1]
   std::size_t hypotheses_tried = 0;    ///< fusion: slide hypotheses refined and verified
   std::size_t hypothesis_chosen = 0;
+  bool prior_chosen = false;           ///< fusion: the initial guess verified better than every slide hypothesis
   double axis_ms = 0.0, total_ms = 0.0;
 };
 
 /// Registers `cloud_new` to `base`. Precomputed axes may be passed (mapping detects each scan's axis
-/// once); otherwise they are detected here. `init` seeds ICP (and is ignored by the global methods).
+/// once); otherwise they are detected here. `init` seeds ICP; fusion refines and verifies it as one
+/// more hypothesis beside the slide image ones (odometry or a mapping prediction); slide ignores it.
 PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, PairMethod method, const PairConfig& config,
                          const std::optional<Eigen::Isometry3d>& init = std::nullopt,
                          const AxisResult* base_axis = nullptr, const AxisResult* new_axis = nullptr);
