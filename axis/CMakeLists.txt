@@ -14,6 +14,7 @@ add_library(slidemap_axis
   station_refine.cpp
   walls_axis.cpp
   cylinder_axis.cpp
+  features_axis.cpp
   detect_axis.cpp
 )
 target_include_directories(slidemap_axis PUBLIC ${SLIDEMAP_INCLUDE_ROOT})

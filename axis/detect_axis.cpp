@@ -25,6 +25,7 @@ const char* method_name(AxisMethod m) {
     case AxisMethod::hough: return "hough";
     case AxisMethod::walls: return "walls";
     case AxisMethod::cylinder: return "cylinder";
+    case AxisMethod::features: return "features";
   }
   return "unknown";
 }
@@ -43,6 +44,7 @@ void AxisConfig::set_assess(const AxisAssessConfig& a) {
   hough.assess = a;
   walls.assess = a;
   cylinder.assess = a;
+  features.assess = a;
 }
 
 AxisResult detect_axis(const PointCloud& cloud, AxisMethod method, const AxisConfig& config) {
@@ -54,6 +56,7 @@ AxisResult detect_axis(const PointCloud& cloud, AxisMethod method, const AxisCon
     case AxisMethod::hough: return detect_axis_hough(cloud, config.hough);
     case AxisMethod::walls: return detect_axis_walls(cloud, config.walls);
     case AxisMethod::cylinder: return detect_axis_cylinder(cloud, config.cylinder);
+    case AxisMethod::features: return detect_axis_features(cloud, config.features);
   }
   throw Error("method", "unknown axis method");
 }

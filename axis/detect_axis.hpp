@@ -3,6 +3,7 @@
 /// One entry point for every axis detector, selected by an enum (the string names live in the command
 /// line only).
 #include "axis/cylinder_axis.hpp"
+#include "axis/features_axis.hpp"
 #include "axis/hough_axis.hpp"
 #include "axis/pca_axis.hpp"
 #include "axis/projection_axis.hpp"
@@ -15,11 +16,11 @@
 
 namespace slidemap {
 
-enum class AxisMethod { projection, pca, spline, slices, hough, walls, cylinder };
+enum class AxisMethod { projection, pca, spline, slices, hough, walls, cylinder, features };
 /// Every detector, in enum order (experiment drivers and the command line iterate over this).
 inline constexpr AxisMethod kAxisMethods[] = {AxisMethod::projection, AxisMethod::pca, AxisMethod::spline,
                                               AxisMethod::slices, AxisMethod::hough, AxisMethod::walls,
-                                              AxisMethod::cylinder};
+                                              AxisMethod::cylinder, AxisMethod::features};
 const char* method_name(AxisMethod m);
 /// The inverse of method_name; nullopt for an unknown name.
 std::optional<AxisMethod> axis_method_from_name(std::string_view name);
@@ -32,6 +33,7 @@ struct AxisConfig {
   HoughAxisConfig hough;
   WallsAxisConfig walls;
   CylinderAxisConfig cylinder;
+  FeaturesAxisConfig features;
   /// Sets the shared assessment settings (gravity, voxel, branches) of every detector at once.
   void set_assess(const AxisAssessConfig& a);
 };
