@@ -27,5 +27,6 @@ Command add_axis_command(CLI::App& root);
 Command add_map_command(CLI::App& root);
 Command add_eval_command(CLI::App& root);
 Command add_demo_command(CLI::App& root);
+Command add_experiment_command(CLI::App& root);
 
 }  // namespace slidemap::app

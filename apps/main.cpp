@@ -35,6 +35,9 @@ int main(int argc, char** argv) {
 #ifdef SLIDEMAP_HAVE_DEMO
   commands.push_back(add_demo_command(root));
 #endif
+#ifdef SLIDEMAP_HAVE_EXPERIMENTS
+  commands.push_back(add_experiment_command(root));
+#endif
 
   try {
     root.parse(argc, argv);
