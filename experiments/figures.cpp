@@ -84,7 +84,12 @@ std::vector<Row> figure_images_job(const Dataset& d, std::size_t scan, const Var
   SlideImageConfig raw = v.pair.fusion.slide.images, blurred = raw;
   raw.blur = SlideImageConfig::Blur::None;
   blurred.blur = SlideImageConfig::Blur::PerPoint;  // the thesis's Gaussian splat (Figure III.8)
-  const SlideImageSet rs = make_slide_images(c, a, raw), bs = make_slide_images(c, a, blurred);
+  const SlideImageSet rs = make_slide_images(c, a, raw);
+  // At the default gain a near wall's sigma (a few cm) is below one radial bin and the figure would
+  // look unblurred: draw it with sigma of at least two radial bins, as the thesis's figure shows.
+  blurred.blur_min_m = std::max(blurred.blur_min_m, 2.0 * rs.max_radius_m / std::max(1, rs.rad_bins));
+  blurred.blur_max_m = std::max(blurred.blur_max_m, blurred.blur_min_m);
+  const SlideImageSet bs = make_slide_images(c, a, blurred);
   std::string boxes = "s_m,cx,cy,cz,tx,ty,tz,lx,ly,lz,length_m,radius_m,valid,points\n";
   for (const auto& im : rs.images) {
     const AxisFrame f = rs.axis.frame_at(im.s_m);

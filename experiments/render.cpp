@@ -120,9 +120,12 @@ std::string registration_tables(Experiment e, const CsvTable& t, std::vector<Tab
     const Table all = make_table(collect_errors(t, "error_cm", {{"dataset", d}, {"variant", "default"}}, "results.csv"), registration_spec(e, d));
     tables.push_back(all);
     md += table_markdown(all) + "\n";
-    std::vector<std::string> inter;
+    std::vector<std::pair<int, std::string>> numbered;
     for (const auto& [p, r] : rows_of(t, d, e == Experiment::Fusion ? "fusion" : "slide"))
-      if (r->at(kIntersection) == "1") inter.push_back(r->at(kBase) + "->" + r->at(kNew));
+      if (r->at(kIntersection) == "1") numbered.emplace_back(std::stoi(p), r->at(kBase) + "->" + r->at(kNew));
+    std::sort(numbered.begin(), numbered.end());
+    std::vector<std::string> inter;
+    for (const auto& [k, label] : numbered) inter.push_back(label);
     if (e == Experiment::SlideVsIcp && !inter.empty()) {
       const Table w = make_table(collect_errors(t, "error_cm", {{"dataset", d}, {"variant", "default"}, {"intersection", "0"}}, "results.csv"),
                                  registration_spec(e, d + " without intersections"));

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <functional>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <map>
@@ -104,25 +105,33 @@ std::string axis_summary(const ExperimentResult& r) {
 }
 
 std::string ablation_summary(const ExperimentResult& r) {
-  std::string o = "| swept parameter | default: fusion mean / median (cm) | best value (fusion mean) | worst value (fusion mean) | slide mean at default → best slide value |\n|---|---|---|---|---|\n";
+  // Per swept parameter: every value's slide and fusion mean (median), and the best value of each.
+  std::string o = "| swept parameter | value: slide mean (median) / fusion mean (median), cm | best for slide | best for fusion |\n|---|---|---|---|\n";
   for (const auto& t : r.tables) {
     const std::string key = t.title.substr(t.title.find(": ") + 2);
-    std::string def, best, worst, best_slide;
-    double def_slide = 0, bm = 1e300, wm = -1, bs = 1e300;
+    std::map<std::string, std::pair<const Stats*, const Stats*>> by_value;
+    std::vector<std::string> order;
     for (const auto& row : t.rows) {
-      const bool fusion = row.label.size() > 7 && row.label.substr(row.label.size() - 7) == " fusion";
       const std::string value = row.label.substr(0, row.label.rfind(' '));
-      if (!row.stats.count) continue;
-      if (fusion) {
-        if (value.find("(default)") != std::string::npos) def = fixed(row.stats.mean) + " / " + fixed(row.stats.median);
-        if (row.stats.mean < bm) bm = row.stats.mean, best = value + ": " + fixed(row.stats.mean);
-        if (row.stats.mean > wm) wm = row.stats.mean, worst = value + ": " + fixed(row.stats.mean);
-      } else {
-        if (value.find("(default)") != std::string::npos) def_slide = row.stats.mean;
-        if (row.stats.mean < bs) bs = row.stats.mean, best_slide = value + ": " + fixed(row.stats.mean);
-      }
+      const bool fusion = row.label.size() > 7 && row.label.substr(row.label.size() - 7) == " fusion";
+      if (!by_value.count(value)) order.push_back(value);
+      (fusion ? by_value[value].second : by_value[value].first) = &row.stats;
     }
-    o += "| `" + key + "` | " + def + " | " + best + " | " + worst + " | " + fixed(def_slide) + " → " + best_slide + " |\n";
+    std::string cells, best_s, best_f;
+    double bs = HUGE_VAL, bf = HUGE_VAL, ws = -HUGE_VAL, wf = -HUGE_VAL;
+    for (const auto& v : order) {
+      const auto [s, f] = by_value[v];
+      if (!s || !f || !s->count || !f->count) continue;
+      cells += (cells.empty() ? "" : "; ") + v + ": " + fixed(s->mean) + " (" + fixed(s->median) + ") / " + fixed(f->mean) + " (" +
+               fixed(f->median) + ")";
+      if (s->mean < bs) bs = s->mean, best_s = v;
+      if (f->mean < bf) bf = f->mean, best_f = v;
+      ws = std::max(ws, s->mean);
+      wf = std::max(wf, f->mean);
+    }
+    if (ws - bs < 0.05) best_s = "all within 0.05 cm";
+    if (wf - bf < 0.05) best_f = "all within 0.05 cm";
+    o += "| `" + key + "` | " + cells + " | " + best_s + " | " + best_f + " |\n";
   }
   return o + "\n";
 }

@@ -236,7 +236,7 @@ def plot_method_figures(out):
             ax.scatter(pts[:, i], pts[:, j], s=0.2, color="0.6", rasterized=True)
             for det in dets:
                 a = np.array([[float(r["x"]), float(r["y"]), float(r["z"])] for r in axes_rows if r["detector"] == det])
-                style = dict(color="green", lw=2.5, ls="--") if det == "truth" else dict(lw=1.4)
+                style = dict(color="green", lw=1.2, ls="--", zorder=2) if det == "truth" else dict(lw=1.6, zorder=3)
                 ax.plot(a[:, i], a[:, j], label=det, **style)
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_title(f"{d}: projection {name} with every detector's axis", fontsize=9)
@@ -277,7 +277,8 @@ def plot_method_figures(out):
             im = ax.imshow(img, origin="lower", aspect="auto", cmap="hot", extent=(0, 360, 0, rmax))
             ax.set_xlabel("theta (deg from gravity)")
             ax.set_ylabel("r (m)")
-            ax.set_title(f"{kind} slide image (thesis Fig. III.{7 if kind == 'raw' else 8})", fontsize=9)
+            what = "raw" if kind == "raw" else "blurred (sigma >= 2 radial bins)"
+            ax.set_title(f"{what} slide image (thesis Fig. III.{7 if kind == 'raw' else 8})", fontsize=9)
             fig.colorbar(im, ax=ax)
         save(fig, out, f"fig_slide_images_{d}.png")
     for path in sorted(glob.glob(os.path.join(data, "fig_theta_*.csv"))):

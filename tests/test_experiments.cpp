@@ -205,6 +205,16 @@ TEST(ExperimentCli, MergeOfHandMadeResultsWritesTheKnownTables) {
   const CsvTable tc = parse_csv(read_text(out / "table.csv"), "table.csv");
   EXPECT_EQ(tc.rows.size(), 6u);
   EXPECT_NE(log.find("make them with"), std::string::npos) << log;  // says how to make the figures
+
+  // Without matplotlib the tables are still written, and the message says how to make the figures.
+  const fs::path out2 = temp_dir("handmade_no_python");
+  const std::string log2 =
+      run(slidemap_cmd("experiment merge " + kHandmade + " --out " + out2.string() + " --python /nonexistent/python3"), &code);
+  ASSERT_EQ(code, 0) << log2;
+  EXPECT_EQ(read_text(out2 / "table.md"), md);
+  EXPECT_NE(log2.find("cannot import matplotlib"), std::string::npos) << log2;
+  EXPECT_NE(log2.find("scripts/plot_experiments.py " + out2.string()), std::string::npos) << log2;
+  EXPECT_FALSE(fs::exists(out2 / "figures"));
 }
 
 TEST(ExperimentCli, BadInputIsAClearErrorWithExitCode) {
