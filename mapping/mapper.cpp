@@ -41,19 +41,26 @@ EdgeRecord record_from(const PairResult& r, std::size_t base, std::size_t scan, 
   return e;
 }
 
-// A half-turn together with a long drive: a stop-and-scan robot turns in place, so this is the slide
-// match's reversed-axis hypothesis winning by mistake (seen on the simulated tunnel).
-bool implausible_flip(const EdgeRecord& e, double max_turn_translation_m) {
+// A half-turn together with a drive: a stop-and-scan robot turns in place, so a scan that faces back
+// lies next to the previous scan. An edge that turns scan i by more than 135 deg in yaw and puts it
+// farther than max_turn_translation_m from scan i - 1 (in the chain so far) is the slide match's
+// reversed-axis hypothesis winning by mistake (seen on the simulated tunnel).
+// A turn is also taken only with a quality at least the chain's typical one (`typical_quality`): a
+// flipped fit of a symmetric hull is good, but not as good as the scans' usual registrations.
+bool implausible_flip(const EdgeRecord& e, const Eigen::Isometry3d& T_world_base, const Eigen::Isometry3d& T_world_prev,
+                      double max_turn_translation_m, double typical_quality) {
   if (!(max_turn_translation_m > 0.0)) return false;
   const Eigen::Vector3d x = e.T_base_scan.linear().col(0);
   const double yaw_deg = std::abs(std::atan2(x.y(), x.x())) * 180.0 / M_PI;
-  return yaw_deg > 135.0 && e.T_base_scan.translation().head<2>().norm() > max_turn_translation_m;
+  if (yaw_deg <= 135.0) return false;
+  const Eigen::Vector3d at = T_world_base * e.T_base_scan.translation();
+  return (at - T_world_prev.translation()).head<2>().norm() > max_turn_translation_m || e.quality < typical_quality;
 }
 
 // How far an edge can be trusted: registered and "ok" beats registered-but-flagged beats failed; within
 // a class, the verification quality decides.
-double trust(const EdgeRecord& e, double min_quality, double max_turn_translation_m) {
-  if (!e.registered || implausible_flip(e, max_turn_translation_m)) return -1.0;
+double trust(const EdgeRecord& e, double min_quality, bool flipped) {
+  if (!e.registered || flipped) return -1.0;
   const double cls = (e.status == "ok" && e.quality >= min_quality) ? 2.0 : 1.0;
   return cls + std::clamp(e.quality, 0.0, 1.0) * 0.999;
 }
@@ -115,10 +122,11 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
   std::vector<double> trusted_quality;  // qualities of the chain's trusted edges so far
   for (std::size_t i = 1; i < n; ++i) {
     const Eigen::Isometry3d pred = i >= 2 ? Eigen::Isometry3d(T[i - 1] * (T[i - 2].inverse() * T[i - 1])) : T[i - 1];
-    double min_q = config.min_quality;
+    double min_q = config.min_quality, typical_q = config.min_quality;
     if (!trusted_quality.empty()) {
       std::vector<double> q = trusted_quality;
       std::nth_element(q.begin(), q.begin() + static_cast<long>(q.size() / 2), q.end());
+      typical_q = std::max(typical_q, q[q.size() / 2]);
       min_q = std::max(min_q, config.relative_quality * q[q.size() / 2]);
     }
     std::size_t best = 0;
@@ -135,7 +143,7 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
         init = T_j_pred;
       if (i - j > k) ++total_pairs;
       EdgeRecord& e = run_pair(j, i, false, config.method, init, MapProgress{"pairs", ++done, total_pairs, nullptr, false});
-      const double t = trust(e, min_q, config.max_turn_translation_m);
+      const double t = trust(e, min_q, implausible_flip(e, T[j], T[i - 1], config.max_turn_translation_m, typical_q));
       if (t >= 2.0) trusted.push_back(out.edges.size() - 1);
       if (t > best_trust) {
         best_trust = t;

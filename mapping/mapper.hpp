@@ -55,8 +55,10 @@ struct MapConfig {
   /// Fusion methods also verify the constant-velocity prediction as a hypothesis (kept when it fits as
   /// well as the slide image answer: it settles symmetric halls' flips).
   bool predict_prior = true;
-  /// An edge turning more than 135 deg in yaw while moving further than this (m) is taken for a flipped
-  /// slide match and not used (0 = off): a stop-and-scan robot turns in place.
+  /// An edge turning scan i more than 135 deg in yaw and placing it further than this (m) from scan
+  /// i - 1, or verifying below the median quality of the chain's trusted edges, is taken for a flipped
+  /// slide match and not used (0 = off): a stop-and-scan robot turns in place, and a symmetric hull's
+  /// flipped fit is good but not as good as a true one.
   double max_turn_translation_m = 1.5;
   double disagreement_m = 0.5;          ///< trusted last-k candidates further apart: the prediction decides
   bool loop_closure = false;

@@ -28,7 +28,15 @@ enum class OverlapMode {
 struct FusionConfig {
   SlideRegistrationConfig slide;
   RefineMethod refine = RefineMethod::Icp;
-  IcpConfig icp;
+  /// The refinement's ICP: trimmed by default (10% of the worst correspondences dropped). On a partial
+  /// overlap the untrimmed fit is pulled along the axis by the rim of the other scan, even from the true
+  /// pose (the simulated tunnel's pair 10-12: 2.3 m untrimmed, 5 mm trimmed). Trimming more (20%) lets
+  /// flipped hypotheses fit better (that tunnel's pairs 1-2 and 15-16 flip at 20%, not at 10%).
+  IcpConfig icp = [] {
+    IcpConfig c;
+    c.trim_fraction = 0.1;
+    return c;
+  }();
   NdtConfig ndt;
   OverlapMode overlap = OverlapMode::ThesisSigma;
   double overlap_sigma = 4.0;  ///< k of the mean +- k sigma bounds (Algorithm 6, lines 18-19)
