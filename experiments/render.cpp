@@ -178,7 +178,7 @@ std::string axis_study_tables(const CsvTable& t, std::vector<Table>& tables) {
     tables.push_back(table);
     md += table_markdown(table) + "\n";
     md += "Axis error: mean distance of the detected axis (placed by the true pose) from the true main centerline, per scan "
-          "(Pairs = scans with an axis). Spearman rank correlation over the pairs of every detector: axis error vs fusion "
+          "(Pairs = scans with an axis). " + d + ": Spearman rank correlation over the pairs of every detector: axis error vs fusion "
           "error rho = " + fixed(spearman(pair_axis, pair_fusion), 2) + ", vs slide error rho = " +
           fixed(pair_slide.size() == pair_axis.size() ? spearman(pair_axis, pair_slide) : 0.0, 2) + " (" + std::to_string(pair_axis.size()) +
           " pairs); over the detectors, mean axis error vs median fusion error rho = " + fixed(spearman(det_axis, det_fusion), 2) + ".\n\n";

@@ -75,6 +75,10 @@ std::string axis_summary(const ExperimentResult& r) {
     o += "| " + t.title.substr(0, t.title.find(':')) + " detector | axis error mean (cm) | scans with an axis | slide mean / median (cm) | fusion mean / median (cm) |\n|---|---|---|---|---|\n";
     std::string best_axis, best_fusion;
     double ba = 1e300, bf = 1e300;
+    // A detector that finds an axis in few scans is not ranked (its mean covers only its easy scans).
+    std::size_t most = 0;
+    for (const auto& d : dets)
+      if (const TableRow* a = find_row(t, d + " axis error")) most = std::max(most, a->stats.count);
     for (const auto& d : dets) {
       const TableRow* a = find_row(t, d + " axis error");
       const TableRow* s = find_row(t, d + " slide");
@@ -83,10 +87,10 @@ std::string axis_summary(const ExperimentResult& r) {
         return x && x->stats.count ? fixed(x->stats.mean) + (median ? " / " + fixed(x->stats.median) : "") : std::string("–");
       };
       o += "| " + d + " | " + cell(a, false) + " | " + std::to_string(a ? a->stats.count : 0) + " | " + cell(s, true) + " | " + cell(f, true) + " |\n";
-      if (a && a->stats.count && a->stats.mean < ba) ba = a->stats.mean, best_axis = d;
+      if (a && 2 * a->stats.count >= most && a->stats.count && a->stats.mean < ba) ba = a->stats.mean, best_axis = d;
       if (f && f->stats.count && f->stats.median < bf) bf = f->stats.median, best_fusion = d;
     }
-    o += "\nLowest axis error: **" + best_axis + "**; lowest median fusion error: **" + best_fusion + "**" +
+    o += "\nLowest axis error (among detectors with an axis in at least half as many scans as the best): **" + best_axis + "**; lowest median fusion error: **" + best_fusion + "**" +
          (best_axis == best_fusion ? " (the same detector)." : " (a different detector).") + "\n\n";
   }
   const auto pos = r.table_markdown.find("Axis error:");
@@ -234,8 +238,9 @@ ThesisResult run_thesis(const ThesisConfig& c) {
   md += side_by_side("IV.3", "slide image hall data without intersections", find_table(res.slide_vs_icp, "hall without intersections"));
   {
     const std::string& t = res.slide_vs_icp.table_markdown;
-    const auto p = t.find("Left out as intersection pairs");
-    if (p != std::string::npos) md += t.substr(p, t.find('\n', p) - p) + " (a pair whose stretch of main centerline, " +
+    const auto h = t.find("**hall without intersections**");
+    const auto p = h == std::string::npos ? h : t.find("Left out as intersection pairs", h);
+    if (p != std::string::npos) md += t.substr(p, t.find('\n', p) - p) + " (hall; a pair whose stretch of main centerline, " +
                                       fixed(c.base.intersection_margin_m) + " m wider at both ends, holds a side passage's junction)\n\n";
   }
   md += copy_figures(res.slide_vs_icp, "slide-vs-icp", fig_dir, rel, all);
