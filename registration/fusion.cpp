@@ -5,6 +5,8 @@
 #include <chrono>
 #include <cmath>
 #include <tbb/parallel_for.h>
+#include <cstdint>
+#include <optional>
 #include <tuple>
 
 #include "geometry/error.hpp"
@@ -162,6 +164,10 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   NdtConfig ndt = config.ndt;
   if (ndt.resolution_m <= 0) ndt.resolution_m = std::clamp(radius / 1.5, 4.0 * voxel, 2.0);
   const KnnIndex base_index(base_ds.points);
+  // ICP's base side (tree, normals, spacing) once for every hypothesis; each hypothesis's overlap is a
+  // mask over it.
+  std::optional<IcpTarget> icp_target;
+  if (config.refine == RefineMethod::Icp && base_ds.size() >= 3) icp_target.emplace(base_ds, icp);
   const double fit_d = std::max(3.0 * voxel, 0.1 * radius);
   // Verification at full resolution, on a fixed subset of about 4000 new points.
   const KnnIndex base_full_index(base.points);
@@ -186,27 +192,36 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     std::vector<Eigen::Vector3d> xn;
     for (const auto& p : new_ds.points) xn.push_back(R_norm * (T_init * p.cast<double>()));
     PointCloud base_ov, new_ov;
+    std::vector<std::uint8_t> base_mask;  // the base's overlap as a mask over base_ds (ICP)
     if (config.overlap == OverlapMode::None || yb.empty() || xn.empty()) {
-      base_ov = base_ds;
+      if (!icp_target) base_ov = base_ds;
       new_ov = new_ds;
+      t.overlap_base = base_ds.size();
     } else {
       const Bounds by = config.overlap == OverlapMode::ThesisSigma ? sigma_bounds(yb, config.overlap_sigma)
                                                                    : percentile_range_x(yb, radius);
       const Bounds bx = config.overlap == OverlapMode::ThesisSigma ? sigma_bounds(xn, config.overlap_sigma)
                                                                    : percentile_range_x(xn, radius);
+      base_mask.assign(yb.size(), 0);
       for (std::size_t i = 0; i < yb.size(); ++i)
-        if (bx.contains(yb[i])) base_ov.points.push_back(base_ds.points[i]);
+        if (bx.contains(yb[i])) {
+          base_mask[i] = 1;
+          ++t.overlap_base;
+          if (!icp_target) base_ov.points.push_back(base_ds.points[i]);
+        }
       for (std::size_t i = 0; i < xn.size(); ++i)
         if (by.contains(xn[i])) new_ov.points.push_back(new_ds.points[i]);
     }
-    t.overlap_base = base_ov.size();
     t.overlap_new = new_ov.size();
-    if (base_ov.size() < 50 || new_ov.size() < 50) {
+    if (t.overlap_base < 50 || new_ov.size() < 50) {
       t.failure = "the overlap is too small to refine";
       return t;
     }
     try {
-      t.refine = refine_registration(base_ov, new_ov, T_init, config.refine, icp, ndt);
+      if (icp_target)
+        t.refine = align_icp(*icp_target, new_ov, T_init, icp, base_mask);
+      else
+        t.refine = refine_registration(base_ov, new_ov, T_init, config.refine, icp, ndt);
     } catch (const Error& e) {
       t.failure = std::string("refinement failed: ") + e.reason();
       return t;

@@ -69,11 +69,8 @@ void validate(const IcpConfig& c) {
   if (c.normal_neighbors < 3) throw Error("icp config", "normal_neighbors must be >= 3");
 }
 
-}  // namespace
-
-double median_point_spacing(const PointCloud& cloud, std::size_t samples) {
+double median_spacing(const KnnIndex& index, const PointCloud& cloud, std::size_t samples) {
   if (cloud.size() < 2) return 0.0;
-  const KnnIndex index(cloud.points);
   const std::size_t stride = std::max<std::size_t>(1, cloud.size() / std::max<std::size_t>(1, samples));
   std::vector<double> d;
   for (std::size_t i = 0; i < cloud.size(); i += stride) {
@@ -82,6 +79,13 @@ double median_point_spacing(const PointCloud& cloud, std::size_t samples) {
   }
   std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
   return d[d.size() / 2];
+}
+
+}  // namespace
+
+double median_point_spacing(const PointCloud& cloud, std::size_t samples) {
+  if (cloud.size() < 2) return 0.0;
+  return median_spacing(KnnIndex(cloud.points), cloud, samples);
 }
 
 Eigen::Isometry3d fit_rigid_svd(const std::vector<Eigen::Vector3d>& target, const std::vector<Eigen::Vector3d>& source,
@@ -115,22 +119,39 @@ Eigen::Isometry3d fit_rigid_svd(const std::vector<Eigen::Vector3d>& target, cons
   return T;
 }
 
+
+IcpTarget::IcpTarget(const PointCloud& base, const IcpConfig& config) : cloud(base), index(base.points) {
+  validate(config);
+  if (base.size() < 3) throw Error("icp", "base cloud has fewer than 3 points");
+  if (config.method == IcpMethod::PointToPlane)
+    normals = estimate_normals(base, {config.normal_neighbors, Eigen::Vector3d::Zero()}).normals;
+  spacing_m = median_spacing(index, base, 2000);
+}
+
 IcpResult align_icp(const PointCloud& base, const PointCloud& cloud_new, const Eigen::Isometry3d& T_base_new_init,
                     const IcpConfig& config) {
   validate(config);
   if (base.size() < 3) throw Error("icp", "base cloud has fewer than 3 points");
   if (cloud_new.size() < 3) throw Error("icp", "new cloud has fewer than 3 points");
+  return align_icp(IcpTarget(base, config), cloud_new, T_base_new_init, config);
+}
 
-  const KnnIndex index(base.points);
-  std::vector<Eigen::Vector3f> normals;
-  if (config.method == IcpMethod::PointToPlane)
-    normals = estimate_normals(base, {config.normal_neighbors, Eigen::Vector3d::Zero()}).normals;
+IcpResult align_icp(const IcpTarget& target, const PointCloud& cloud_new, const Eigen::Isometry3d& T_base_new_init,
+                    const IcpConfig& config, const std::vector<std::uint8_t>& target_mask) {
+  validate(config);
+  if (cloud_new.size() < 3) throw Error("icp", "new cloud has fewer than 3 points");
+  const PointCloud& base = target.cloud;
+  const KnnIndex& index = target.index;
+  const std::vector<Eigen::Vector3f>& normals = target.normals;
+  if (config.method == IcpMethod::PointToPlane && normals.size() != base.size())
+    throw Error("icp", "the target was built for point-to-point: no normals");
+  if (!target_mask.empty() && target_mask.size() != base.size()) throw Error("icp", "one mask entry per target point expected");
 
   // The distance schedule: coarse to fine, each stage a third of the previous.
   std::vector<double> schedule{config.max_correspondence_distance_m};
   if (config.coarse_to_fine) {
     const double floor_m = config.min_correspondence_distance_m > 0 ? config.min_correspondence_distance_m
-                                                                     : 3.0 * median_point_spacing(base);
+                                                                     : 3.0 * target.spacing_m;
     while (schedule.back() / 3.0 >= floor_m && schedule.size() < 8) schedule.push_back(schedule.back() / 3.0);
   }
 
@@ -152,7 +173,8 @@ IcpResult align_icp(const PointCloud& base, const PointCloud& cloud_new, const E
         moved[i] = T * cloud_new.points[i].cast<double>();
         const Neighbor nb = index.nearest(moved[i]);
         const bool ok = nb.squared_distance_m2 <= max_d * max_d &&
-                        (config.method == IcpMethod::PointToPoint || !normals[nb.index].isZero());
+                        (config.method == IcpMethod::PointToPoint || !normals[nb.index].isZero()) &&
+                        (target_mask.empty() || target_mask[nb.index] != 0);
         corr[i] = {ok, nb.index, nb.squared_distance_m2};
       }
     });

@@ -6,9 +6,11 @@
 /// linearised least squares over the base's normals.
 #include <Eigen/Geometry>
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <vector>
 
+#include "geometry/knn_search.hpp"
 #include "geometry/point_cloud.hpp"
 
 namespace slidemap {
@@ -52,10 +54,25 @@ struct IcpResult {
   double final_max_distance_m = 0.0;            ///< the last stage's correspondence distance
 };
 
+/// The base side of ICP, built once and reused across runs (several hypotheses against one base):
+/// its k-d tree, its normals (point-to-plane) and its median point spacing. Keeps a reference to `base`.
+struct IcpTarget {
+  IcpTarget(const PointCloud& base, const IcpConfig& config);
+  const PointCloud& cloud;
+  KnnIndex index;
+  std::vector<Eigen::Vector3f> normals;  ///< empty for point-to-point
+  double spacing_m = 0.0;
+};
+
 /// Aligns `cloud_new` to `base`, starting from `T_base_new_init`. Throws slidemap::Error for an invalid
 /// Config or an empty cloud; a run that does not converge returns converged = false with its status.
 IcpResult align_icp(const PointCloud& base, const PointCloud& cloud_new, const Eigen::Isometry3d& T_base_new_init,
                     const IcpConfig& config = {});
+
+/// The same against a prebuilt target; `target_mask` (empty = all) limits the correspondences to the
+/// base points whose entry is non-zero (an overlap region), without rebuilding the tree.
+IcpResult align_icp(const IcpTarget& target, const PointCloud& cloud_new, const Eigen::Isometry3d& T_base_new_init,
+                    const IcpConfig& config = {}, const std::vector<std::uint8_t>& target_mask = {});
 
 /// Closed-form weighted rigid fit (Arun et al. 1987 / Umeyama 1991, with the determinant fix):
 /// the T minimising sum w_i |T * source_i - target_i|^2. Needs >= 3 non-collinear pairs.
