@@ -31,6 +31,7 @@ struct PolarPoint {
   double s = 0, r = 0;
   int sector = 0;
   bool inside = false;  ///< projects inside the axis (not past an end)
+  double past = 0;      ///< distance past the nearer end along its tangent (m), when not inside
 };
 
 std::vector<PolarPoint> polar_coordinates(const PointCloud& cloud, const NaturalAxis& axis, int sectors) {
@@ -47,6 +48,7 @@ std::vector<PolarPoint> polar_coordinates(const PointCloud& cloud, const Natural
     out[i].r = std::hypot(x, y);
     out[i].sector = std::min(sectors - 1, static_cast<int>(phi / (2 * M_PI) * sectors));
     out[i].inside = !pr.beyond_ends;
+    if (pr.beyond_ends) out[i].past = std::abs(d.dot(f.tangent));
   }
   return out;
 }
@@ -170,7 +172,28 @@ void assess_impl(const PointCloud& cloud, const AxisAssessConfig& cfg, double ra
     else
       runs.emplace_back(k, k);
   }
-  if (runs.empty()) return;
+  // Ends: the axis is trimmed to closed cross-sections, so an intersection at a scan end (the axis ends
+  // where the hull opens) has no open station. Past each end, within 2 radii along the end tangent, the
+  // points beyond the hull (laterally, about the end's extended line) make it open the same way.
+  struct Window {
+    double s0, s1;
+    int end;  ///< 0: inside the axis; -1: past the start; +1: past the end
+  };
+  std::vector<Window> windows;
+  for (const auto& [k0, k1] : runs) windows.push_back({k0 * step, (k1 + 1) * step, 0});
+  const double end_reach = 2.0 * hull_r;
+  for (int end : {-1, 1}) {
+    if (!runs.empty() && (end < 0 ? runs.front().first <= 1 : runs.back().second >= stations - 2)) continue;
+    std::size_t n = 0, out = 0;
+    for (const PolarPoint& p : pp) {
+      if (p.inside || p.past > end_reach || (end < 0) != (p.s < 0.5 * L)) continue;
+      ++n;
+      out += beyond(p);
+    }
+    if (out >= 20 && static_cast<double>(out) > cfg.open_fraction * static_cast<double>(n))
+      windows.push_back({end < 0 ? 0.0 : L, end < 0 ? 0.0 : L, end});
+  }
+  if (windows.empty()) return;
   // Side-branch points: points beyond the hull, grown by connectivity from the open stations.
   std::vector<std::size_t> out_idx;
   std::vector<int> out_pos(cloud.size(), -1);
@@ -186,14 +209,16 @@ void assess_impl(const PointCloud& cloud, const AxisAssessConfig& cfg, double ra
   const double link = 3.0 * voxel_m;
   std::vector<int> comp(out_idx.size(), 0);
   int next_label = 0;
-  for (const auto& [k0, k1] : runs) {
-    const double s0 = k0 * step, s1 = (k1 + 1) * step;
+  for (const Window& win : windows) {
+    const double s0 = win.s0, s1 = win.s1;
     // Seeds: outside points of the open stations.
     std::deque<std::size_t> queue;
     const int label_base = next_label;
     for (std::size_t j = 0; j < out_idx.size(); ++j) {
       const PolarPoint& p = pp[out_idx[j]];
-      if (comp[j] == 0 && p.inside && p.s >= s0 - step && p.s <= s1 + step) {
+      const bool seed = win.end == 0 ? p.inside && p.s >= s0 - step && p.s <= s1 + step
+                                     : !p.inside && p.past <= end_reach && (win.end < 0) == (p.s < 0.5 * L);
+      if (comp[j] == 0 && seed) {
         // Each seed starts its own component unless reached already; components are merged by BFS.
         comp[j] = ++next_label;
         queue.push_back(j);
@@ -212,6 +237,13 @@ void assess_impl(const PointCloud& cloud, const AxisAssessConfig& cfg, double ra
     const AxisFrame f = axis.frame_at(bp.s_m);
     bp.position = f.origin;
     bp.through = f.tangent;
+    if (win.end != 0) {
+      // Past an end: the junction is where the seeds lie along the extended axis (their median).
+      std::vector<double> past;
+      for (std::size_t j = 0; j < out_idx.size(); ++j)
+        if (comp[j] > label_base) past.push_back(pp[out_idx[j]].past);
+      if (!past.empty()) bp.position += win.end * median(past) * f.tangent;
+    }
     const std::size_t min_size = std::max<std::size_t>(30, cloud.size() / 500);
     for (int c = label_base + 1; c <= next_label; ++c) {
       std::vector<std::size_t> sel;
@@ -297,6 +329,145 @@ bool repair_through_path(AxisResult& result, double radius_m) {
     return false;
   }
   return true;
+}
+
+
+/// A straight piece of the axis beside an intersection: its centroid and its unit direction, pointing
+/// away from the intersection.
+struct Arm {
+  Eigen::Vector3d anchor = Eigen::Vector3d::Zero(), out = Eigen::Vector3d::UnitX();
+  double s_near = 0.0;  ///< arc length of the arm's end next to the intersection
+  bool ok = false;
+};
+
+Arm fit_arm(const NaturalAxis& a, double s_near, double s_far, double min_length) {
+  Arm arm;
+  const double lo = std::max(0.0, std::min(s_near, s_far)), hi = std::min(a.length(), std::max(s_near, s_far));
+  if (hi - lo < min_length) return arm;
+  std::vector<Eigen::Vector3d> pts{a.point_at(lo)};
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (a.arc_length()[i] > lo && a.arc_length()[i] < hi) pts.push_back(a.points()[i]);
+  pts.push_back(a.point_at(hi));
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : pts) mean += p;
+  mean /= static_cast<double>(pts.size());
+  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+  for (const auto& p : pts) C += (p - mean) * (p - mean).transpose();
+  Eigen::Vector3d dir = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(C).eigenvectors().col(2);
+  if (dir.dot(a.point_at(s_far) - a.point_at(s_near)) < 0) dir = -dir;
+  arm.anchor = mean;
+  arm.out = dir.normalized();
+  arm.s_near = s_near;
+  arm.ok = true;
+  return arm;
+}
+
+/// The side arm cut off an axis that turned at an intersection, with the working points it holds.
+struct ArmCut {
+  BranchPoint record;
+  std::vector<std::size_t> side;
+};
+
+/// Thesis IV.1.2: at an intersection the axis must follow the through tunnel. A detector can instead
+/// turn from one passage into another (its first curve cuts the corner, and re-slicing then follows
+/// the side passage). Here the axis on either side of each branch window is fitted by a line; where the
+/// two arms meet at more than `max_through_turn_deg`, they are different passages and one is cut off.
+/// The through arm is the one the scanner stands in (the origin lies in its tube, past the junction);
+/// at the junction itself, the one whose collinear continuation beyond the junction holds points (a
+/// bend has none: the outer wall closes it). The axis is cut at the junction (the arms' meeting point)
+/// and the side arm's points are returned; a detector re-run without them can then follow the through
+/// continuation if it was observed, or the axis ends at the junction.
+std::optional<ArmCut> cut_turned_arm(const PointCloud& cloud, const AxisAssessConfig& cfg, AxisResult& result,
+                                     double spacing) {
+  const NaturalAxis& a = result.axis;
+  const double R = result.tunnel_radius_m;
+  if (!result.ok() || a.size() < 4 || !(R > 0) || result.branches.empty()) return std::nullopt;
+  const double cos_max = std::cos(cfg.max_through_turn_deg * M_PI / 180.0);
+  const double gap = 0.5 * R, reach = 4.0 * R, min_length = 2.0 * R;
+  const std::size_t min_points = std::max<std::size_t>(30, cloud.size() / 500);
+  const Eigen::Vector3d o = cfg.sensor_origin;
+  for (const BranchPoint& b : result.branches) {
+    const Arm lo = fit_arm(a, b.s_begin_m - gap, b.s_begin_m - gap - reach, min_length);
+    const Arm hi = fit_arm(a, b.s_end_m + gap, b.s_end_m + gap + reach, min_length);
+    if (!lo.ok || !hi.ok || -lo.out.dot(hi.out) > cos_max) continue;
+    // The junction: where the two arms' lines pass closest (they are far from parallel here).
+    const Eigen::Vector3d w0 = lo.anchor - hi.anchor;
+    const double bb = lo.out.dot(hi.out), den = 1.0 - bb * bb, d = lo.out.dot(w0), e = hi.out.dot(w0);
+    const Eigen::Vector3d J =
+        0.5 * (lo.anchor + (bb * e - d) / den * lo.out + hi.anchor + (e - bb * d) / den * hi.out);
+    // Both arms must leave the junction (not a crossing of lines far from the branch).
+    if ((lo.anchor - J).dot(lo.out) <= 0 || (hi.anchor - J).dot(hi.out) <= 0) continue;
+    auto sensor_in = [&](const Arm& x) {
+      const Eigen::Vector3d v = o - J;
+      const double along = v.dot(x.out);
+      return along > R && (v - along * x.out).norm() < R;
+    };
+    auto lateral = [&](const Arm& x, const Eigen::Vector3d& p) {
+      const Eigen::Vector3d v = p - J;
+      return (v - v.dot(x.out) * x.out).norm();
+    };
+    // A wall right past the junction, across the arm's straight continuation: the arm is a stem that
+    // ends there (a T's side passage, or either arm of a bend). The through tunnel's continuation is
+    // free space, whether or not the scanner saw the tunnel beyond.
+    // A wall across it gathers at one distance; a wall along it (the cylinder grazing the other
+    // tunnel's side wall) spreads over all of them.
+    auto blocked = [&](const Arm& x) {
+      const Eigen::Vector3d Jx = x.anchor + (J - x.anchor).dot(x.out) * x.out;  // J on the arm's line
+      std::vector<std::size_t> bins(8, 0);
+      std::size_t n = 0;
+      for (const auto& q : cloud.points) {
+        const Eigen::Vector3d v = q.cast<double>() - Jx;
+        const double along = -v.dot(x.out);
+        if (along > 0 && along < 2.0 * R && (v + along * x.out).norm() < 0.5 * R)
+          ++bins[std::min<std::size_t>(7, static_cast<std::size_t>(along / (0.25 * R)))], ++n;
+      }
+      const std::size_t peak = *std::max_element(bins.begin(), bins.end());
+      return peak >= min_points && static_cast<double>(peak) > 0.4 * static_cast<double>(n);
+    };
+    int through = -1;  // 0: the arm before the window (lower s), 1: the arm after it
+    const bool in_lo = sensor_in(lo), in_hi = sensor_in(hi);
+    const bool b_lo = blocked(lo), b_hi = blocked(hi);
+    if (in_lo != in_hi)
+      through = in_lo ? 0 : 1;  // the scanner stands in one arm
+    else if (b_lo != b_hi)
+      through = b_lo ? 1 : 0;   // one arm is a stem closed by the other tunnel's wall
+    else if (!b_lo)             // a crossing (or both unobserved): the arm the sensor is further into
+      through = (o - J).dot(lo.out) >= (o - J).dot(hi.out) ? 0 : 1;
+    if (through < 0) continue;  // a bend: neither arm continues past the other
+    const Arm& T = through == 0 ? lo : hi;
+    const Arm& S = through == 0 ? hi : lo;
+    // The through axis up to the junction (J projected onto its line).
+    const Eigen::Vector3d Jt = T.anchor + (J - T.anchor).dot(T.out) * T.out;
+    std::vector<Eigen::Vector3d> kept, side_line{J};
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      const double si = a.arc_length()[i];
+      if (through == 0 ? si <= T.s_near : si >= T.s_near) kept.push_back(a.points()[i]);
+      if (through == 0 ? si >= S.s_near : si <= S.s_near) side_line.push_back(a.points()[i]);
+    }
+    if (kept.empty()) continue;
+    if (through == 0 && (Jt - kept.back()).dot(-T.out) > 0) kept.push_back(Jt);
+    if (through == 1 && (Jt - kept.front()).dot(-T.out) > 0) kept.insert(kept.begin(), Jt);
+    if (through == 1) std::reverse(side_line.begin() + 1, side_line.end());  // ordered away from J
+    if (kept.size() < 2 || side_line.size() < 2) continue;
+    ArmCut cut;
+    try {
+      const NaturalAxis side_axis(side_line, {}, a.gravity());
+      for (std::size_t i = 0; i < cloud.size(); ++i) {
+        const Eigen::Vector3d p = cloud.points[i].cast<double>();
+        // Past the through tunnel's wall, and nearer the side arm than the through tunnel's line.
+        if ((p - J).dot(S.out) > R && side_axis.project(p).distance_m < lateral(T, p)) cut.side.push_back(i);
+      }
+      result.axis = NaturalAxis(std::move(kept), {}, a.gravity()).resampled(spacing);
+    } catch (const Error&) {
+      continue;
+    }
+    cut.record.position = Jt;
+    cut.record.through = through == 0 ? -T.out : T.out;
+    cut.record.directions.push_back(S.out);
+    cut.record.branch_points_count.push_back(cut.side.size());
+    return cut;
+  }
+  return std::nullopt;
 }
 
 }  // namespace
@@ -392,6 +563,41 @@ AxisResult run_detector(const PointCloud& cloud, const AxisAssessConfig& cfg, co
     }
   };
   assess_and_repair();
+  // Arms that turn into each other at an intersection: keep the through one, mark the other's points.
+  std::vector<char> arm_side(working.size(), 0);
+  std::vector<BranchPoint> arm_records;
+  auto cut_turned_arms = [&] {
+    for (int k = 0; k < 3 && result.ok(); ++k) {
+      auto cut = cut_turned_arm(working, cfg, result, spacing);
+      if (!cut) break;
+      for (std::size_t i : cut->side) arm_side[i] = 1;
+      arm_records.push_back(std::move(cut->record));
+      assess_and_repair();
+    }
+    if (!result.ok() || result.axis.size() < 2) return;
+    // Report each cut at the junction on the final axis: merged into an intersection found there, or
+    // as its own.
+    for (const BranchPoint& rec : arm_records) {
+      const AxisProjection pr = result.axis.project(rec.position);
+      auto near = std::find_if(result.branches.begin(), result.branches.end(), [&](const BranchPoint& b) {
+        return (b.position - pr.closest).norm() < 2.0 * result.tunnel_radius_m;
+      });
+      if (near == result.branches.end()) {
+        BranchPoint b = rec;
+        b.s_m = b.s_begin_m = b.s_end_m = pr.s_m;
+        result.branches.push_back(b);
+        near = result.branches.end() - 1;
+      } else {
+        near->directions.insert(near->directions.end(), rec.directions.begin(), rec.directions.end());
+        near->branch_points_count.insert(near->branch_points_count.end(), rec.branch_points_count.begin(),
+                                         rec.branch_points_count.end());
+      }
+      near->through = result.axis.frame_at(near->s_m).tangent;
+    }
+    std::sort(result.branches.begin(), result.branches.end(),
+              [](const BranchPoint& x, const BranchPoint& y) { return x.s_m < y.s_m; });
+  };
+  cut_turned_arms();
   result.timings.assess_ms += ms_since(t2);
 
   // Thesis IV.1.2: side branches' points pull the axis. Re-run without them (the through path), up to
@@ -400,18 +606,21 @@ AxisResult run_detector(const PointCloud& cloud, const AxisAssessConfig& cfg, co
   for (int pass = 2; pass <= 3 && result.ok() && !result.branches.empty() && cfg.exclude_side_branches; ++pass) {
     bool grew = false;
     for (std::size_t i = 0; i < working.size(); ++i)
-      if (labels[i] > 0 && !excluded[i]) excluded[i] = 1, grew = true;
+      if ((labels[i] > 0 || arm_side[i]) && !excluded[i]) excluded[i] = 1, grew = true;
     if (!grew) break;
     std::vector<std::size_t> keep;
     for (std::size_t i = 0; i < working.size(); ++i)
       if (!excluded[i]) keep.push_back(i);
     const AxisResult before = result;
     const std::vector<int> before_labels = labels;
+    const std::vector<char> before_arm_side = arm_side;
+    const std::vector<BranchPoint> before_arm_records = arm_records;
     bool ran = keep.size() >= 100 && run_core(select(working, keep));
     if (ran) {
       result.passes = pass;
       t2 = Clock::now();
       assess_and_repair();
+      cut_turned_arms();
       result.timings.assess_ms += ms_since(t2);
     }
     if (!ran || !result.ok()) {  // keep the previous pass if this one lost the tunnel
@@ -419,15 +628,19 @@ AxisResult run_detector(const PointCloud& cloud, const AxisAssessConfig& cfg, co
       result = before;
       result.timings = timings;
       labels = before_labels;
+      arm_side = before_arm_side;
+      arm_records = before_arm_records;
       break;
     }
   }
   // Side-branch mask on the input cloud: each input point takes the label of its working point.
   t2 = Clock::now();
-  if (!result.branches.empty()) {
+  if (!result.branches.empty() || std::find(arm_side.begin(), arm_side.end(), 1) != arm_side.end()) {
     const KnnIndex index(working.points);
-    for (std::size_t i = 0; i < cloud.size(); ++i)
-      result.side_branch[i] = labels[index.nearest(cloud.points[i].cast<double>()).index] > 0;
+    for (std::size_t i = 0; i < cloud.size(); ++i) {
+      const std::size_t j = index.nearest(cloud.points[i].cast<double>()).index;
+      result.side_branch[i] = labels[j] > 0 || arm_side[j];
+    }
   }
   result.timings.assess_ms += ms_since(t2);
   result.timings.total_ms = ms_since(t0);

@@ -31,6 +31,13 @@ struct AxisAssessConfig {
   double open_fraction = 0.05;          ///< share of a station's points beyond the hull that makes it open
   bool detect_branches = true;
   bool exclude_side_branches = true;    ///< re-run the detector once without the side-branch points
+  /// Where the axis arms on the two sides of an intersection meet at more than this angle (deg), the
+  /// axis has turned from one passage into another: only the through arm is kept (see `sensor_origin`).
+  double max_through_turn_deg = 45.0;
+  /// The sensor's position in the scan frame (m). The scanner stands in the through tunnel: of two
+  /// arms that turn into each other, the one it stands in (or, at the junction, the one whose
+  /// collinear continuation is observed) is the through path.
+  Eigen::Vector3d sensor_origin = Eigen::Vector3d::Zero();
 };
 
 /// Assesses `axis` against `cloud`: sets status (ok / no_axis_found), message, confidence of each axis

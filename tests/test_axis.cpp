@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 #include "axis/cross_section.hpp"
@@ -21,7 +23,10 @@
 #include <cstdio>
 #include <map>
 
+#include "geometry/voxel_grid.hpp"
 #include "simulation/hall_world.hpp"
+#include "simulation/ray_caster.hpp"
+#include "simulation/scanner.hpp"
 #include "simulation/sequence.hpp"
 #include "simulation/tunnel_world.hpp"
 #endif
@@ -131,6 +136,34 @@ Scene t_junction(std::vector<char>* is_side) {
                     [&](double u) { return rect_section(w, h, u); }, 8.0, 2 * (w + h), step, 0.0);
   for (std::size_t i = 0; i < side.cloud.size(); ++i) {
     // The side corridor's walls start at the main corridor's wall; its floor and ceiling too.
+    sc.cloud.points.push_back(side.cloud.points[i]);
+    sc.cloud.intensity.push_back(side.cloud.intensity[i]);
+    is_side->push_back(1);
+  }
+  sc.truth = main.truth;
+  return sc;
+}
+
+/// A box corridor along x (from x = -6 to 10) with the sensor at the origin, 2 m past a junction at
+/// x = -2 where a side corridor leaves towards +y (8 m). The scanner looks forward: the main corridor
+/// behind the junction (x < -3.2) keeps one point in 25, as a nodding scanner sees it. The through path
+/// is the main corridor; its continuation behind the junction is barely observed.
+Scene t_junction_behind_sensor(std::vector<char>* is_side) {
+  const double w = 2.4, h = 2.6, step = 0.05, xj = -2.0;
+  Scene main = tube([](double s) { return Eigen::Vector3d(s - 6.0, 0, 0); },
+                    [&](double u) { return rect_section(w, h, u); }, 16.0, 2 * (w + h), step, 0.0);
+  Scene sc;
+  std::size_t behind = 0;
+  for (std::size_t i = 0; i < main.cloud.size(); ++i) {
+    const auto& p = main.cloud.points[i];
+    if (p.y() > w / 2 - 1e-3 && std::abs(p.x() - xj) < w / 2) continue;  // the side opening
+    if (p.x() < xj - w / 2 && behind++ % 25 != 0) continue;
+    sc.cloud.points.push_back(p), sc.cloud.intensity.push_back(main.cloud.intensity[i]);
+  }
+  is_side->assign(sc.cloud.size(), 0);
+  Scene side = tube([&](double s) { return Eigen::Vector3d(xj, w / 2 + s, 0); },
+                    [&](double u) { return rect_section(w, h, u); }, 8.0, 2 * (w + h), step, 0.0);
+  for (std::size_t i = 0; i < side.cloud.size(); ++i) {
     sc.cloud.points.push_back(side.cloud.points[i]);
     sc.cloud.intensity.push_back(side.cloud.intensity[i]);
     is_side->push_back(1);
@@ -326,6 +359,39 @@ TEST_P(Detector, TJunctionFindsBranchAndKeepsThroughPath) {
   EXPECT_LT(static_cast<double>(main_marked) / main, 0.01);
 }
 
+TEST_P(Detector, TJunctionBehindSensorEndsAtJunction) {
+  // Issue #4: at a branch the axis follows the through tunnel; where the through continuation is barely
+  // observed, it ends at the junction rather than turning into the side corridor.
+  std::vector<char> is_side;
+  const Scene s = t_junction_behind_sensor(&is_side);
+  const AxisResult r = detect_axis(s.cloud, GetParam());
+  if (GetParam() == AxisMethod::features || GetParam() == AxisMethod::pca) {
+    // features: no tape visible, as on the other T junction. pca: one straight line through both arms
+    // is not a tunnel; it says so rather than returning a diagonal.
+    EXPECT_EQ(r.status, AxisStatus::no_axis_found) << r.message;
+    return;
+  }
+  ASSERT_EQ(r.status, AxisStatus::ok) << r.message;
+  double max_off = 0, max_y = -1e9;
+  for (const auto& p : r.axis.points()) max_off = std::max(max_off, std::hypot(p.y(), p.z())), max_y = std::max(max_y, p.y());
+  std::printf("T_BEHIND %s max_off %.4f max_y %.3f x [%.2f %.2f] branches %zu\n", method_name(GetParam()), max_off,
+              max_y, r.axis.points().front().x(), r.axis.points().back().x(), r.branches.size());
+  EXPECT_LE(max_off, 0.03);  // on the main corridor's centre line
+  EXPECT_GT(std::max(r.axis.points().front().x(), r.axis.points().back().x()), 8.0);  // the forward tunnel
+  // A branch towards +y at the junction.
+  bool found = false;
+  for (const BranchPoint& b : r.branches)
+    for (const auto& d : b.directions) found |= d.dot(Eigen::Vector3d::UnitY()) > 0.9 && std::abs(b.position.x() + 2.0) < 1.5;
+  EXPECT_TRUE(found);
+  std::size_t side = 0, side_marked = 0, fwd = 0, fwd_marked = 0;
+  for (std::size_t i = 0; i < s.cloud.size(); ++i) {
+    if (is_side[i] && s.cloud.points[i].y() > 2.5) ++side, side_marked += r.side_branch[i];
+    if (!is_side[i] && s.cloud.points[i].x() > 0.0) ++fwd, fwd_marked += r.side_branch[i];
+  }
+  EXPECT_GT(static_cast<double>(side_marked) / side, 0.95);
+  EXPECT_LT(static_cast<double>(fwd_marked) / fwd, 0.01);
+}
+
 TEST(FeaturesDetector, NoLinearFeatureIsNoAxis) {
   // The same cylinder without its tape (uniform intensity), and without intensity at all: the tube is
   // there, but nothing to follow.
@@ -488,6 +554,89 @@ TEST_P(Detector, SimulatedHall) {
   std::printf("AXIS_MEAN hall %s mean %.4f max %.4f\n", method_name(GetParam()), d.mean_m, d.max_m);
   if (robust(GetParam())) {
     EXPECT_LT(d.mean_m, 0.05);
+  }
+}
+
+/// The scans of `slidemap simulate tunnel` (default world and sequence: up and back, 23 stops) whose
+/// sensor stands within 3 m of the side passage's junction (scans 7, 8, 14, 15, 16), with both true
+/// centerlines in the sensor frame. Found from the planned poses and the centerlines; only those scans
+/// are ray cast (further away, at 3.5-4 m, the axes already followed the main tunnel).
+struct JunctionScan {
+  std::size_t index = 0;
+  PointCloud cloud;
+  NaturalAxis main, side;    ///< sensor frame; side starts on the main centerline
+  Eigen::Vector3d junction;  ///< sensor frame: where the side centerline leaves the main one
+};
+const std::vector<JunctionScan>& junction_scans() {
+  static const std::vector<JunctionScan> scans = [] {
+    const sim::World world = sim::make_tunnel_world(sim::TunnelConfig{});
+    const sim::SequenceConfig cfg;  // what `slidemap simulate tunnel` uses
+    const auto poses = sim::plan_scan_poses(world, cfg.path, cfg.seed);
+    const auto& side_line = world.centerlines.at(1).points;
+    const sim::RayCaster caster(world.mesh);
+    std::vector<JunctionScan> out;
+    for (std::size_t i = 0; i < poses.size(); ++i) {
+      if ((poses[i].translation() - side_line.front()).norm() > 3.0) continue;
+      const Eigen::Isometry3d T_sensor_world = poses[i].inverse();
+      JunctionScan js;
+      js.index = i;
+      const sim::Scan scan = sim::simulate_scan(caster, world.mesh, poses[i], cfg.scanner, cfg.seed, i);
+      js.cloud = voxel_downsample(scan.cloud, {cfg.voxel_size_m, VoxelMode::Center});
+      std::vector<Eigen::Vector3d> m, sd;
+      for (const auto& p : world.centerlines.at(0).points) m.push_back(T_sensor_world * p);
+      for (const auto& p : side_line) sd.push_back(T_sensor_world * p);
+      js.main = NaturalAxis(m);
+      js.side = NaturalAxis(sd);
+      js.junction = T_sensor_world * side_line.front();
+      out.push_back(std::move(js));
+    }
+    return out;
+  }();
+  return scans;
+}
+
+TEST_P(Detector, SimulatedJunctionScansFollowTheMainTunnel) {
+  // Issue #4, intersections: near the junction the axis follows the main tunnel (the through path, the
+  // one the scanner stands in), goes at most ~1 m into the side passage, and the side passage's points
+  // are marked. Scan 15 of this run stands at the junction looking away from the side passage; every
+  // detector used to turn into it.
+  const auto& scans = junction_scans();
+  ASSERT_GE(scans.size(), 4u);
+  EXPECT_TRUE(std::any_of(scans.begin(), scans.end(), [](const JunctionScan& js) { return js.index == 15; }));
+  for (const JunctionScan& js : scans) {
+    const AxisResult r = detect_axis(js.cloud, GetParam());
+    // A status, not garbage: features sees no linear feature on rough walls, pca's one line through two
+    // arms is not a tunnel (scan 15).
+    if ((GetParam() == AxisMethod::features || GetParam() == AxisMethod::pca || GetParam() == AxisMethod::hough) &&
+        r.status == AxisStatus::no_axis_found)
+      continue;
+    ASSERT_EQ(r.status, AxisStatus::ok) << "scan " << js.index << ": " << r.message;
+    double max_near = 0, into_side = 0;
+    for (const auto& p : r.axis.points()) {
+      const double dm = js.main.project(p).distance_m;
+      const AxisProjection ps = js.side.project(p);
+      if ((p - js.junction).norm() < 5.0) max_near = std::max(max_near, dm);
+      if (ps.distance_m < dm) into_side = std::max(into_side, ps.s_m);
+    }
+    std::size_t side = 0, side_marked = 0, main = 0, main_marked = 0;
+    for (std::size_t i = 0; i < js.cloud.size(); ++i) {
+      const Eigen::Vector3d p = js.cloud.points[i].cast<double>();
+      const AxisProjection ps = js.side.project(p);
+      const double dm = js.main.project(p).distance_m;
+      if (ps.distance_m < dm && ps.s_m > 1.5 && !ps.beyond_ends) ++side, side_marked += r.side_branch[i];
+      if (dm < ps.distance_m && (p - js.junction).norm() > 2.5) ++main, main_marked += r.side_branch[i];
+    }
+    std::printf("JUNCTION %s scan %zu max_near %.3f into_side %.2f side %zu/%zu main %zu/%zu L %.1f\n",
+                method_name(GetParam()), js.index, max_near, into_side, side_marked, side, main_marked, main,
+                r.axis.length());
+    // spline's first point, beside the sensor where the ceiling is not seen, is 36-37 cm low on scans 6
+    // and 8 (so before the intersection work too; docs/axis.md, "Known shortfalls"): held to 40 cm.
+    EXPECT_LE(max_near, GetParam() == AxisMethod::spline ? 0.40 : 0.30) << "scan " << js.index;
+    EXPECT_LE(into_side, 1.0) << "scan " << js.index;
+    if (side >= 500) {  // the scan sees into the side passage: its points are marked, the main's are not
+      EXPECT_GE(static_cast<double>(side_marked) / side, 0.9) << "scan " << js.index;
+      EXPECT_LT(static_cast<double>(main_marked) / main, 0.02) << "scan " << js.index;
+    }
   }
 }
 
