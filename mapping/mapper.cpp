@@ -200,13 +200,26 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
   out.loop_candidates = candidates.size();
   const PairMethod loop_method = config.method == PairMethod::FusionNdt ? PairMethod::FusionNdt : PairMethod::Fusion;
   std::vector<std::size_t> accepted;
+  double loop_min_q = config.min_quality;
+  if (!trusted_quality.empty()) {
+    std::vector<double> q = trusted_quality;
+    std::nth_element(q.begin(), q.begin() + static_cast<long>(q.size() / 2), q.end());
+    loop_min_q = std::max(loop_min_q, config.loop_min_quality * q[q.size() / 2]);
+  }
   cache.clear();
   for (std::size_t c = 0; c < candidates.size(); ++c) {
     const auto [j, i] = candidates[c];
-    EdgeRecord& e = run_pair(j, i, true, loop_method, std::nullopt, MapProgress{"loops", c + 1, candidates.size(), nullptr, false});
+    // The current estimate is one more hypothesis (verified like the slide ones): near a revisit the
+    // chain's drift is small next to the tunnel's repetitions that make a slide match ambiguous.
     const Eigen::Isometry3d T_est = T[j].inverse() * T[i];
+    const std::optional<Eigen::Isometry3d> loop_init =
+        config.predict_prior ? std::optional<Eigen::Isometry3d>(T_est) : std::nullopt;
+    EdgeRecord& e = run_pair(j, i, true, loop_method, loop_init, MapProgress{"loops", c + 1, candidates.size(), nullptr, false});
     const double disagreement = (T_est.translation() - e.T_base_scan.translation()).norm();
-    if (e.registered && e.status == "ok" && e.quality >= config.loop_min_quality && disagreement <= config.loop_max_disagreement_m) {
+    double path_m = 0.0;
+    for (std::size_t a = j; a < i; ++a) path_m += (T[a + 1].translation() - T[a].translation()).norm();
+    const double allowed = config.loop_max_disagreement_m + config.loop_drift_per_m * path_m;
+    if (e.registered && e.status == "ok" && e.quality >= loop_min_q && disagreement <= allowed) {
       e.used = true;
       accepted.push_back(out.edges.size() - 1);
     }
@@ -228,13 +241,22 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
   };
   for (const auto& e : out.edges) {
     if (e.loop) continue;
-    if (e.registered && e.status == "ok" && e.quality >= config.min_quality) add(e, 1.0);
-    else if (e.used) add(e, 10.0);
+    // The chain's own edges only: a trusted candidate the chain did not use lost to one that agreed
+    // better with the sequence (measured: such edges were metres off and pulled the graph).
+    if (!e.used) continue;
+    add(e, out.scan_status[e.scan] == "ok" ? 1.0 : 10.0);
   }
   for (std::size_t i = 1; i < n; ++i)
     if (out.scan_status[i] == "fallback")
       graph.push_back({i - 1, i, T[i - 1].inverse() * T[i], 2.0, 0.3});
-  for (std::size_t a : accepted) add(out.edges[a], 1.0);
+  // Closures constrain where a scan is far more than how it is turned: across a revisit the two
+  // scans often face opposite ways and share little of the hull, and roll is the tube's weak
+  // direction (measured: a closure 4 cm right in position was 3.8 deg off in rotation). Their
+  // rotation sigma is loop_rotation_scale times looser.
+  for (std::size_t a : accepted) {
+    add(out.edges[a], 1.0);
+    graph.back().sigma_rotation_rad *= config.loop_rotation_scale;
+  }
   if (callbacks.progress) callbacks.progress(MapProgress{"graph", 0, 1, nullptr, false});
   out.graph = optimize_pose_graph(T, graph, config.graph);
   out.T_world = out.graph->T_world;

@@ -65,8 +65,15 @@ struct MapConfig {
   double loop_radius_m = 2.5;           ///< candidates: scans this close in the current estimate
   int loop_min_separation = 3;          ///< ... and at least this many indices apart (beyond last_k)
   int loop_per_scan = 1;                ///< at most this many candidates per scan (the nearest)
-  double loop_min_quality = 0.6;        ///< a closure needs this verification quality and status "ok"
-  double loop_max_disagreement_m = 2.0; ///< ... and must agree with the current estimate this well
+  /// A closure needs status "ok", a verification quality of at least this share of the median of the
+  /// chain's trusted edges (and at least min_quality) ...
+  double loop_min_quality = 0.6;
+  /// ... and must agree with the current estimate within loop_max_disagreement_m plus
+  /// loop_drift_per_m times the chain's path length between the two scans (the drift it may correct).
+  /// A slid closure in a tunnel is off by a repetition of the hull, metres; a true one by the drift.
+  double loop_max_disagreement_m = 0.3;
+  double loop_drift_per_m = 0.01;
+  double loop_rotation_scale = 20.0;    ///< a closure's rotation sigma is this many times looser
   PoseGraphConfig graph;
   double sigma_translation_m = 0.05;    ///< pose-graph sigmas of an edge of quality 1 (scaled by 1/quality)
   double sigma_rotation_rad = 0.01;
