@@ -580,7 +580,7 @@ AxisResult run_detector(const PointCloud& cloud, const AxisAssessConfig& cfg, co
     for (const BranchPoint& rec : arm_records) {
       const AxisProjection pr = result.axis.project(rec.position);
       auto near = std::find_if(result.branches.begin(), result.branches.end(), [&](const BranchPoint& b) {
-        return (b.position - pr.closest).norm() < 2.0 * result.tunnel_radius_m;
+        return (b.position - rec.position).norm() < 2.0 * result.tunnel_radius_m;
       });
       if (near == result.branches.end()) {
         BranchPoint b = rec;
@@ -588,9 +588,17 @@ AxisResult run_detector(const PointCloud& cloud, const AxisAssessConfig& cfg, co
         result.branches.push_back(b);
         near = result.branches.end() - 1;
       } else {
-        near->directions.insert(near->directions.end(), rec.directions.begin(), rec.directions.end());
-        near->branch_points_count.insert(near->branch_points_count.end(), rec.branch_points_count.begin(),
-                                         rec.branch_points_count.end());
+        // The same side arm, seen by both: keep the larger point count.
+        for (std::size_t k = 0; k < rec.directions.size(); ++k) {
+          std::size_t m = 0;
+          while (m < near->directions.size() && near->directions[m].dot(rec.directions[k]) < 0.9) ++m;
+          if (m == near->directions.size()) {
+            near->directions.push_back(rec.directions[k]);
+            near->branch_points_count.push_back(rec.branch_points_count[k]);
+          } else {
+            near->branch_points_count[m] = std::max(near->branch_points_count[m], rec.branch_points_count[k]);
+          }
+        }
       }
       near->through = result.axis.frame_at(near->s_m).tangent;
     }
