@@ -45,8 +45,8 @@ EdgeRecord record_from(const PairResult& r, std::size_t base, std::size_t scan, 
 // lies next to the previous scan. An edge that turns scan i by more than 135 deg in yaw and puts it
 // farther than max_turn_translation_m from scan i - 1 (in the chain so far) is the slide match's
 // reversed-axis hypothesis winning by mistake (seen on the simulated tunnel).
-// A turn is also taken only with a quality at least the chain's typical one (`typical_quality`): a
-// flipped fit of a symmetric hull is good, but not as good as the scans' usual registrations.
+// A turn is also taken only with a quality of at least 0.8 x the chain's typical one: a flipped fit
+// of a symmetric hull is good, but not as good as the scans' usual registrations.
 bool implausible_flip(const EdgeRecord& e, const Eigen::Isometry3d& T_world_base, const Eigen::Isometry3d& T_world_prev,
                       double max_turn_translation_m, double typical_quality) {
   if (!(max_turn_translation_m > 0.0)) return false;
@@ -54,7 +54,7 @@ bool implausible_flip(const EdgeRecord& e, const Eigen::Isometry3d& T_world_base
   const double yaw_deg = std::abs(std::atan2(x.y(), x.x())) * 180.0 / M_PI;
   if (yaw_deg <= 135.0) return false;
   const Eigen::Vector3d at = T_world_base * e.T_base_scan.translation();
-  return (at - T_world_prev.translation()).head<2>().norm() > max_turn_translation_m || e.quality < typical_quality;
+  return (at - T_world_prev.translation()).head<2>().norm() > max_turn_translation_m || e.quality < 0.8 * typical_quality;
 }
 
 // How far an edge can be trusted: registered and "ok" beats registered-but-flagged beats failed; within
@@ -133,8 +133,10 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
     double best_trust = -2.0;
     std::vector<std::size_t> trusted;  // candidates of the top class ("ok", quality >= min_q)
     const std::size_t lookback = std::min(i, k + static_cast<std::size_t>(std::max(config.weak_lookback, 0)));
+    bool trusted_in_k = false;
     for (std::size_t j = i; j-- > i - lookback;) {
-      if (i - j > k && best_trust >= 2.0) break;  // beyond the last k only while nothing is trusted
+      if (i - j == k + 1) trusted_in_k = best_trust >= 2.0;
+      if (i - j > k && trusted_in_k) break;  // beyond the last k only when none of them is trusted
       std::optional<Eigen::Isometry3d> init;
       const Eigen::Isometry3d T_j_pred = T[j].inverse() * pred;
       if (config.method == PairMethod::Icp)
@@ -158,9 +160,14 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
       for (std::size_t a : trusted)
         for (std::size_t b : trusted) spread = std::max(spread, (world(a) - world(b)).norm());
       if (spread > config.disagreement_m) {
+        // Among the candidates that verify about as well as the best (within 0.1), the one nearest the
+        // prediction; a clearly better fit wins on its own (at a turn the prediction means nothing).
+        double best_q = 0.0;
+        for (std::size_t a : trusted) best_q = std::max(best_q, out.edges[a].quality);
         double best_d = 1e300;
         for (std::size_t a : trusted)
-          if (const double d = (world(a) - pred.translation()).norm(); d < best_d) best_d = d, best = a;
+          if (const double d = (world(a) - pred.translation()).norm(); out.edges[a].quality >= best_q - 0.1 && d < best_d)
+            best_d = d, best = a;
       }
     }
     EdgeRecord& chosen = out.edges[best];

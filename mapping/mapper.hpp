@@ -50,13 +50,14 @@ struct MapConfig {
   /// sequence's good registrations reach depends on its scanner and surfaces).
   double relative_quality = 0.6;
   /// When none of the last k registrations is trusted, register to up to this many earlier scans too
-  /// (a turnaround: the previous scan looked the other way and barely overlaps).
+  /// and keep the most trusted of all (a turnaround: the previous scan looked the other way and barely
+  /// overlaps).
   int weak_lookback = 2;
   /// Fusion methods also verify the constant-velocity prediction as a hypothesis (kept when it fits as
   /// well as the slide image answer: it settles symmetric halls' flips).
   bool predict_prior = true;
   /// An edge turning scan i more than 135 deg in yaw and placing it further than this (m) from scan
-  /// i - 1, or verifying below the median quality of the chain's trusted edges, is taken for a flipped
+  /// i - 1, or verifying below 0.8 x the median quality of the chain's trusted edges, is taken for a flipped
   /// slide match and not used (0 = off): a stop-and-scan robot turns in place, and a symmetric hull's
   /// flipped fit is good but not as good as a true one.
   double max_turn_translation_m = 1.5;
