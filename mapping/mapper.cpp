@@ -45,16 +45,14 @@ EdgeRecord record_from(const PairResult& r, std::size_t base, std::size_t scan, 
 // lies next to the previous scan. An edge that turns scan i by more than 135 deg in yaw and puts it
 // farther than max_turn_translation_m from scan i - 1 (in the chain so far) is the slide match's
 // reversed-axis hypothesis winning by mistake (seen on the simulated tunnel).
-// A turn is also taken only with a quality of at least 0.8 x the chain's typical one: a flipped fit
-// of a symmetric hull is good, but not as good as the scans' usual registrations.
 bool implausible_flip(const EdgeRecord& e, const Eigen::Isometry3d& T_world_base, const Eigen::Isometry3d& T_world_prev,
-                      double max_turn_translation_m, double typical_quality) {
+                      double max_turn_translation_m) {
   if (!(max_turn_translation_m > 0.0)) return false;
   const Eigen::Vector3d x = e.T_base_scan.linear().col(0);
   const double yaw_deg = std::abs(std::atan2(x.y(), x.x())) * 180.0 / M_PI;
   if (yaw_deg <= 135.0) return false;
   const Eigen::Vector3d at = T_world_base * e.T_base_scan.translation();
-  return (at - T_world_prev.translation()).head<2>().norm() > max_turn_translation_m || e.quality < 0.8 * typical_quality;
+  return (at - T_world_prev.translation()).head<2>().norm() > max_turn_translation_m;
 }
 
 // How far an edge can be trusted: registered and "ok" beats registered-but-flagged beats failed; within
@@ -122,11 +120,10 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
   std::vector<double> trusted_quality;  // qualities of the chain's trusted edges so far
   for (std::size_t i = 1; i < n; ++i) {
     const Eigen::Isometry3d pred = i >= 2 ? Eigen::Isometry3d(T[i - 1] * (T[i - 2].inverse() * T[i - 1])) : T[i - 1];
-    double min_q = config.min_quality, typical_q = config.min_quality;
+    double min_q = config.min_quality;
     if (!trusted_quality.empty()) {
       std::vector<double> q = trusted_quality;
       std::nth_element(q.begin(), q.begin() + static_cast<long>(q.size() / 2), q.end());
-      typical_q = std::max(typical_q, q[q.size() / 2]);
       min_q = std::max(min_q, config.relative_quality * q[q.size() / 2]);
     }
     std::size_t best = 0;
@@ -145,7 +142,7 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
         init = T_j_pred;
       if (i - j > k) ++total_pairs;
       EdgeRecord& e = run_pair(j, i, false, config.method, init, MapProgress{"pairs", ++done, total_pairs, nullptr, false});
-      const double t = trust(e, min_q, implausible_flip(e, T[j], T[i - 1], config.max_turn_translation_m, typical_q));
+      const double t = trust(e, min_q, implausible_flip(e, T[j], T[i - 1], config.max_turn_translation_m));
       if (t >= 2.0) trusted.push_back(out.edges.size() - 1);
       if (t > best_trust) {
         best_trust = t;
@@ -162,12 +159,21 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
       if (spread > config.disagreement_m) {
         // Among the candidates that verify about as well as the best (within 0.1), the one nearest the
         // prediction; a clearly better fit wins on its own (at a turn the prediction means nothing).
+        // When the best fit is a turn, the robot turned and the prediction (still driving the old way)
+        // is no judge: the best fit wins.
         double best_q = 0.0;
-        for (std::size_t a : trusted) best_q = std::max(best_q, out.edges[a].quality);
-        double best_d = 1e300;
+        std::size_t best_fit = trusted.front();
         for (std::size_t a : trusted)
-          if (const double d = (world(a) - pred.translation()).norm(); out.edges[a].quality >= best_q - 0.1 && d < best_d)
-            best_d = d, best = a;
+          if (out.edges[a].quality > best_q) best_q = out.edges[a].quality, best_fit = a;
+        const Eigen::Vector3d x = (T[out.edges[best_fit].base] * out.edges[best_fit].T_base_scan).linear().col(0);
+        const Eigen::Vector3d x_prev = T[i - 1].linear().col(0);
+        const bool turned = x.head<2>().dot(x_prev.head<2>()) < std::cos(135.0 * M_PI / 180.0) * x.head<2>().norm() * x_prev.head<2>().norm();
+        double best_d = 1e300;
+        best = best_fit;
+        if (!turned)
+          for (std::size_t a : trusted)
+            if (const double d = (world(a) - pred.translation()).norm(); out.edges[a].quality >= best_q - 0.1 && d < best_d)
+              best_d = d, best = a;
       }
     }
     EdgeRecord& chosen = out.edges[best];

@@ -57,9 +57,8 @@ struct MapConfig {
   /// well as the slide image answer: it settles symmetric halls' flips).
   bool predict_prior = true;
   /// An edge turning scan i more than 135 deg in yaw and placing it further than this (m) from scan
-  /// i - 1, or verifying below 0.8 x the median quality of the chain's trusted edges, is taken for a flipped
-  /// slide match and not used (0 = off): a stop-and-scan robot turns in place, and a symmetric hull's
-  /// flipped fit is good but not as good as a true one.
+  /// i - 1 is taken for a flipped slide match and not used (0 = off): a stop-and-scan robot turns in
+  /// place. Among trusted candidates that disagree, a turn that fits best wins on its fit alone.
   double max_turn_translation_m = 1.5;
   double disagreement_m = 0.5;          ///< trusted last-k candidates further apart: the prediction decides
   bool loop_closure = false;

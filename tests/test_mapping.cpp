@@ -172,6 +172,38 @@ TEST(Png, ChecksumsAndLayout) {
   EXPECT_THROW(io::encode_png(io::RgbImage{}), Error);
 }
 
+// An up-and-back run whose robot turns round between two stops (scans 4 and 5 face opposite ways and
+// share almost nothing, as the nodding scanner looks forward): the mapper must look back past the
+// turn, and the map must still match the simulator's ground truth.
+TEST(UpAndBackTunnel, TurnaroundIsMappedAgainstGroundTruth) {
+  const std::string dir = temp_dir("upback").string();
+  int code = 0;
+  const std::string out = run(std::string(SLIDEMAP_BINARY) + " simulate tunnel --scans 10 --seed 3 --out " + dir, &code);
+  ASSERT_EQ(code, 0) << out;
+  std::vector<std::string> files;
+  for (const auto& e : fs::directory_iterator(fs::path(dir) / "scans")) files.push_back(e.path().string());
+  std::sort(files.begin(), files.end());
+  ASSERT_EQ(files.size(), 10u);
+  const auto gt = io::read_poses((fs::path(dir) / "poses_kitti.txt").string());
+  // The truth has the turn: some consecutive pair turns by more than 135 deg.
+  bool turn = false;
+  for (std::size_t i = 0; i + 1 < gt.size(); ++i)
+    turn = turn || rotation_angle((gt[i].inverse() * gt[i + 1]).linear()) > 135.0 * M_PI / 180.0;
+  ASSERT_TRUE(turn);
+  MapConfig config;
+  config.method = PairMethod::Fusion;
+  config.loop_closure = true;
+  const MapResult r = build_map(files.size(), [&](std::size_t i) { return io::read_cloud(files[i]).cloud; }, config);
+  const TrajectoryErrors odo = trajectory_errors(r.T_world_odometry, gt);
+  const TrajectoryErrors lc = trajectory_errors(r.T_world, gt);
+  std::cout << "ATE chain " << odo.ate.rmse << " m, with loop closure " << lc.ate.rmse << " m (" << r.loops_accepted << "/"
+            << r.loop_candidates << " closures)\n";
+  EXPECT_LT(odo.ate.rmse, 0.10);
+  EXPECT_LT(lc.ate.rmse, 0.10);
+  EXPECT_LE(lc.ate.rmse, odo.ate.rmse + 0.005);
+  fs::remove_all(dir);
+}
+
 // The library on the short sequence: the chain reaches a low ATE; loop closure does not make it worse.
 TEST_F(SimulatedTunnel, MapReachesLowAteAndLoopClosureHelps) {
   const auto files = scans();
