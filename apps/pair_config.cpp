@@ -73,7 +73,8 @@ const EnumNames<PartitionSearch> kPartition{{{PartitionSearch::OrientedBox3d, "b
                                              {PartitionSearch::Rect2dVertical, "rect2d"}}};
 const EnumNames<SlideMetric> kMetric{{{SlideMetric::MeanAbsolute, "mean_absolute"},
                                       {SlideMetric::ChiSquare, "chi_square"},
-                                      {SlideMetric::Correlation, "correlation"}}};
+                                      {SlideMetric::Correlation, "correlation"},
+                                      {SlideMetric::Profile, "profile"}}};
 const EnumNames<SlideSearch> kSearch{{{SlideSearch::Decoupled, "decoupled"}, {SlideSearch::Joint, "joint"}}};
 const EnumNames<IcpMethod> kIcpMethod{{{IcpMethod::PointToPoint, "point_to_point"},
                                        {IcpMethod::PointToPlane, "point_to_plane"}}};
@@ -139,6 +140,8 @@ const std::map<std::string, Entry>& entries() {
       SM_NUM("fusion.overlap_sigma", fusion.overlap_sigma),
       SM_NUM("fusion.refine_voxel_m", fusion.refine_voxel_m),
       SM_NUM("fusion.max_correction_m", fusion.max_correction_m),
+      SM_INT("fusion.sweep_refine", fusion.sweep_refine, 0, 100),
+      SM_NUM("slide.sweep_step_m", fusion.slide.sweep_step_m),
       SM_NUM("degeneracy.weak_ratio", fusion.degeneracy.weak_ratio),
   };
   return table;
