@@ -140,8 +140,6 @@ const std::map<std::string, Entry>& entries() {
       SM_NUM("fusion.overlap_sigma", fusion.overlap_sigma),
       SM_NUM("fusion.refine_voxel_m", fusion.refine_voxel_m),
       SM_NUM("fusion.max_correction_m", fusion.max_correction_m),
-      SM_INT("fusion.sweep_refine", fusion.sweep_refine, 0, 100),
-      SM_NUM("slide.sweep_step_m", fusion.slide.sweep_step_m),
       SM_NUM("degeneracy.weak_ratio", fusion.degeneracy.weak_ratio),
   };
   return table;

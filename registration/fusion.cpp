@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <tbb/parallel_for.h>
 #include <cstdint>
 #include <optional>
 #include <tuple>
@@ -12,7 +11,6 @@
 #include "geometry/error.hpp"
 #include "geometry/stopwatch.hpp"
 #include "geometry/knn_search.hpp"
-#include "geometry/normals.hpp"
 #include <Eigen/Eigenvalues>
 #include "geometry/transform.hpp"
 #include "geometry/voxel_grid.hpp"
@@ -82,26 +80,6 @@ double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const st
   return 1.0 - cost / (c * c * double(sample.size()));
 }
 
-/// A coarse verification score for ranking many hypotheses: the same truncated point-to-plane cost as
-/// plane_fit_quality, against precomputed normals of the downsampled base (one nearest neighbour per
-/// point instead of a PCA), with the truncation c = the voxel size.
-double coarse_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& normals,
-                          const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T, double c) {
-  if (sample.empty()) return 0.0;
-  double cost = 0.0;
-  for (const auto& pf : sample) {
-    const Eigen::Vector3d p = T * pf.cast<double>();
-    const Neighbor nb = index.nearest(p);
-    double r2 = c * c;
-    if (nb.squared_distance_m2 <= 4.0 * c * c && !normals[nb.index].isZero()) {
-      const double r = normals[nb.index].cast<double>().dot(p - base.points[nb.index].cast<double>());
-      r2 = std::min(r * r, c * c);
-    }
-    cost += r2;
-  }
-  return 1.0 - cost / (c * c * double(sample.size()));
-}
-
 /// RMSE of nearest-neighbour distances below `max_d`, and the share of points that had one.
 std::pair<double, double> overlap_fit(const KnnIndex& index, const PointCloud& cloud_new, const Eigen::Isometry3d& T,
                                       double max_d) {
@@ -163,11 +141,13 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     icp.max_correspondence_distance_m = std::max(radius, 4.0 * voxel);  // the slide answer is within a radius
   NdtConfig ndt = config.ndt;
   if (ndt.resolution_m <= 0) ndt.resolution_m = std::clamp(radius / 1.5, 4.0 * voxel, 2.0);
-  const KnnIndex base_index(base_ds.points);
   // ICP's base side (tree, normals, spacing) once for every hypothesis; each hypothesis's overlap is a
-  // mask over it.
+  // mask over it. Its tree also serves the overlap fit; NDT builds its own grid.
   std::optional<IcpTarget> icp_target;
+  std::optional<KnnIndex> ndt_index;
   if (config.refine == RefineMethod::Icp && base_ds.size() >= 3) icp_target.emplace(base_ds, icp);
+  else ndt_index.emplace(base_ds.points);
+  const KnnIndex& base_index = icp_target ? icp_target->index : *ndt_index;
   const double fit_d = std::max(3.0 * voxel, 0.1 * radius);
   // Verification at full resolution, on a fixed subset of about 4000 new points.
   const KnnIndex base_full_index(base.points);
@@ -242,34 +222,6 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   const std::size_t n_priors = trials.size();
   for (const auto& h : result.slide.hypotheses) trials.push_back(run(h.T_base_new));
   if (trials.size() == n_priors) trials.push_back(run(result.T_base_new_slide));
-  // The sweep's best by the coarse fit, away from the slide hypotheses and from each other.
-  if (config.sweep_refine > 0 && !result.slide.sweep.empty()) {
-    const std::vector<Eigen::Vector3f> base_normals = estimate_normals(base_ds, {12, Eigen::Vector3d::Zero()}).normals;
-    std::vector<Eigen::Vector3f> coarse;
-    const std::size_t cs = std::max<std::size_t>(1, new_ds.size() / 1500);
-    for (std::size_t i = 0; i < new_ds.size(); i += cs) coarse.push_back(new_ds.points[i]);
-    const auto& sw = result.slide.sweep;
-    std::vector<double> score(sw.size());
-    tbb::parallel_for(std::size_t(0), sw.size(), [&](std::size_t k) {
-      score[k] = coarse_fit_quality(base_index, base_ds, base_normals, coarse, sw[k].T_base_new, voxel);
-    });
-    std::vector<std::size_t> order(sw.size());
-    for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
-    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return score[a] > score[b]; });
-    std::vector<Eigen::Isometry3d> taken;
-    for (const auto& h : result.slide.hypotheses) taken.push_back(h.T_base_new);
-    for (const auto& T : priors) taken.push_back(T);
-    int added = 0;
-    for (std::size_t k : order) {
-      if (added >= config.sweep_refine) break;
-      bool near = false;
-      for (const auto& T : taken) near = near || pose_error(T, sw[k].T_base_new).translation_m < radius;
-      if (near) continue;
-      taken.push_back(sw[k].T_base_new);
-      trials.push_back(run(sw[k].T_base_new));
-      ++added;
-    }
-  }
   std::size_t best = 0;
   // A later hypothesis must verify clearly better (by 0.02): trials that reach the same alignment keep
   // the slide curve's order.

@@ -46,9 +46,6 @@ struct FusionConfig {
   /// A refinement that moves the estimate farther than this (m; 0 = 2 x tunnel radius) is kept only if
   /// it verifies clearly better (by 0.05) than its seed.
   double max_correction_m = 0.0;
-  /// Sweep hypotheses (slide.sweep_step_m) refined besides the slide ones: the best this many by a
-  /// coarse 3D fit, each at least a tunnel radius from the others and from the slide hypotheses.
-  int sweep_refine = 0;
   DegeneracyConfig degeneracy;
 };
 
@@ -63,7 +60,7 @@ struct FusionTrial {
 
 struct FusionResult {
   Eigen::Isometry3d T_base_new = Eigen::Isometry3d::Identity();  ///< the answer
-  /// The seed of the kept trial: the slide image answer, or the prior or sweep hypothesis that won.
+  /// The seed of the kept trial: the slide image answer, or the prior or later slide hypothesis that won.
   Eigen::Isometry3d T_base_new_slide = Eigen::Isometry3d::Identity();
   SlideRegistrationResult slide;
   IcpResult refine;                 ///< ICP, or NDT's result in the same shape
@@ -84,7 +81,7 @@ struct FusionResult {
 };
 
 /// `priors` are further initial guesses (odometry, a mapping prediction) refined and verified on the
-/// same terms as the slide hypotheses. Trials are ordered priors, slide hypotheses, sweep; a later trial
+/// same terms as the slide hypotheses. Trials are ordered priors, then slide hypotheses; a later trial
 /// must verify clearly better (by 0.02) to win, so a prior is kept when it verifies as well.
 FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis, const PointCloud& cloud_new,
                              const AxisResult& new_axis, const FusionConfig& config = {},

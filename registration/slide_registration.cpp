@@ -149,42 +149,6 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     result.total_ms = ms_since(t0);
     return result;
   }
-  // The sweep: every step of offset in each orientation, one theta group at the global roll.
-  if (config.sweep_step_m >= 0) {
-    const double spacing = base_images.box_spacing_m;
-    const double step_m = config.sweep_step_m > 0 ? config.sweep_step_m : 0.5 * r;
-    const int step = std::max(1, static_cast<int>(std::lround(step_m / std::max(spacing, 1e-9))));
-    const std::size_t min_pairs = std::max<std::size_t>(3, static_cast<std::size_t>(std::ceil(2.0 * r / std::max(spacing, 1e-9))));
-    auto sweep = [&](const SlideImageSet& set, const SlideMatch& m, bool reversed) {
-      if (!m.found || set.images.empty()) return;
-      const int nn = static_cast<int>(set.images.size()), nb = static_cast<int>(base_images.images.size());
-      for (int j = -(nn - 1); j <= nb - 1; j += step) {
-        SlideCandidate c;
-        c.offset = j;
-        c.offset_refined = j;
-        c.d_m = base_images.first_s_m + j * spacing - set.first_s_m;
-        std::size_t valid = 0;
-        for (int i = std::max(0, -j); i <= std::min(nn - 1, nb - 1 - j); ++i)
-          valid += set.images[i].valid && base_images.images[i + j].valid;
-        if (valid < min_pairs) continue;
-        c.groups.push_back({0, set.images.size() - 1, m.prealign_roll_rad, 0.0});
-        for (std::size_t o = 0; o < m.curve_d_m.size(); ++o)
-          if (std::abs(m.curve_d_m[o] - c.d_m) < 0.5 * spacing) c.selection = m.curve_score[o];
-        std::size_t used = 0;
-        try {
-          SlideHypothesis h;
-          h.T_base_new = extract_slide_transform(base_images, set, c, r, used);
-          h.d_m = c.d_m;
-          h.selection = c.selection;
-          h.new_axis_reversed = reversed;
-          result.sweep.push_back(h);
-        } catch (const Error&) {
-        }
-      }
-    };
-    sweep(*chosen, best, result.new_axis_reversed);
-    if (config.try_reversed_axis && other_set) sweep(*other_set, other_match, !result.new_axis_reversed);
-  }
   result.T_base_new = result.hypotheses.front().T_base_new;
   result.extract_ms = ms_since(t_extract);
   result.status = best.ambiguous ? SlideStatus::ambiguous : SlideStatus::ok;

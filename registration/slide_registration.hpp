@@ -28,11 +28,6 @@ struct SlideRegistrationConfig {
   double reference_radius_m = 0.0;
   /// Also try the new scan's axis reversed (the robot may face the other way) and keep the better.
   bool try_reversed_axis = true;
-  /// Sweep hypotheses: besides the d curve's minima, a transform every `sweep_step_m` of offset along
-  /// the axis in each orientation, at the orientation's global roll, for the Fusion algorithm to score
-  /// by the 3D fit (the image curve can miss the right minimum where the hull is featureless or a side
-  /// branch disturbs the images). 0 = derived: half the tunnel radius; < 0 = no sweep.
-  double sweep_step_m = 0.0;
 };
 
 /// A transform hypothesis from one local minimum of the d curve (either axis orientation).
@@ -50,8 +45,6 @@ struct SlideRegistrationResult {
   SlideMatch match;
   /// Up to compare.candidates hypotheses, best first; hypotheses[0].T_base_new == T_base_new.
   std::vector<SlideHypothesis> hypotheses;
-  /// The sweep (see sweep_step_m), in offset order per orientation; `selection` is the d curve's value.
-  std::vector<SlideHypothesis> sweep;
   bool new_axis_reversed = false;
   std::size_t matched_pairs = 0;   ///< reference point pairs in the SVD (two per matched image)
   double max_radius_m = 0.0;       ///< radius binned in both image sets
