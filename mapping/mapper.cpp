@@ -41,16 +41,26 @@ EdgeRecord record_from(const PairResult& r, std::size_t base, std::size_t scan, 
   return e;
 }
 
+// The median of `v` (0 for none).
+double median_of(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+// Whether heading `b` faces more than 135 deg away from heading `a` in the ground plane (x axes).
+bool turned_round(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  const Eigen::Vector2d xa = a.col(0).head<2>(), xb = b.col(0).head<2>();
+  return xa.dot(xb) < std::cos(135.0 * M_PI / 180.0) * xa.norm() * xb.norm();
+}
+
 // A half-turn together with a drive: a stop-and-scan robot turns in place, so a scan that faces back
 // lies next to the previous scan. An edge that turns scan i by more than 135 deg in yaw and puts it
 // farther than max_turn_translation_m from scan i - 1 (in the chain so far) is the slide match's
 // reversed-axis hypothesis winning by mistake (seen on the simulated tunnel).
 bool implausible_flip(const EdgeRecord& e, const Eigen::Isometry3d& T_world_base, const Eigen::Isometry3d& T_world_prev,
                       double max_turn_translation_m) {
-  if (!(max_turn_translation_m > 0.0)) return false;
-  const Eigen::Vector3d x = e.T_base_scan.linear().col(0);
-  const double yaw_deg = std::abs(std::atan2(x.y(), x.x())) * 180.0 / M_PI;
-  if (yaw_deg <= 135.0) return false;
+  if (!(max_turn_translation_m > 0.0) || !turned_round(Eigen::Matrix3d::Identity(), e.T_base_scan.linear())) return false;
   const Eigen::Vector3d at = T_world_base * e.T_base_scan.translation();
   return (at - T_world_prev.translation()).head<2>().norm() > max_turn_translation_m;
 }
@@ -120,12 +130,7 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
   std::vector<double> trusted_quality;  // qualities of the chain's trusted edges so far
   for (std::size_t i = 1; i < n; ++i) {
     const Eigen::Isometry3d pred = i >= 2 ? Eigen::Isometry3d(T[i - 1] * (T[i - 2].inverse() * T[i - 1])) : T[i - 1];
-    double min_q = config.min_quality;
-    if (!trusted_quality.empty()) {
-      std::vector<double> q = trusted_quality;
-      std::nth_element(q.begin(), q.begin() + static_cast<long>(q.size() / 2), q.end());
-      min_q = std::max(min_q, config.relative_quality * q[q.size() / 2]);
-    }
+    const double min_q = std::max(config.min_quality, config.relative_quality * median_of(trusted_quality));
     std::size_t best = 0;
     double best_trust = -2.0;
     std::vector<std::size_t> trusted;  // candidates of the top class ("ok", quality >= min_q)
@@ -158,16 +163,14 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
         for (std::size_t b : trusted) spread = std::max(spread, (world(a) - world(b)).norm());
       if (spread > config.disagreement_m) {
         // Among the candidates that verify about as well as the best (within 0.1), the one nearest the
-        // prediction; a clearly better fit wins on its own (at a turn the prediction means nothing).
-        // When the best fit is a turn, the robot turned and the prediction (still driving the old way)
-        // is no judge: the best fit wins.
+        // prediction. When the best fit is a turn, the robot turned and the prediction (still driving
+        // the old way) is no judge: the best fit wins.
         double best_q = 0.0;
         std::size_t best_fit = trusted.front();
         for (std::size_t a : trusted)
           if (out.edges[a].quality > best_q) best_q = out.edges[a].quality, best_fit = a;
-        const Eigen::Vector3d x = (T[out.edges[best_fit].base] * out.edges[best_fit].T_base_scan).linear().col(0);
-        const Eigen::Vector3d x_prev = T[i - 1].linear().col(0);
-        const bool turned = x.head<2>().dot(x_prev.head<2>()) < std::cos(135.0 * M_PI / 180.0) * x.head<2>().norm() * x_prev.head<2>().norm();
+        const bool turned =
+            turned_round(T[i - 1].linear(), (T[out.edges[best_fit].base] * out.edges[best_fit].T_base_scan).linear());
         double best_d = 1e300;
         best = best_fit;
         if (!turned)
@@ -213,12 +216,7 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
   out.loop_candidates = candidates.size();
   const PairMethod loop_method = config.method == PairMethod::FusionNdt ? PairMethod::FusionNdt : PairMethod::Fusion;
   std::vector<std::size_t> accepted;
-  double loop_min_q = config.min_quality;
-  if (!trusted_quality.empty()) {
-    std::vector<double> q = trusted_quality;
-    std::nth_element(q.begin(), q.begin() + static_cast<long>(q.size() / 2), q.end());
-    loop_min_q = std::max(loop_min_q, config.loop_min_quality * q[q.size() / 2]);
-  }
+  const double loop_min_q = std::max(config.min_quality, config.loop_min_quality * median_of(trusted_quality));
   cache.clear();
   for (std::size_t c = 0; c < candidates.size(); ++c) {
     const auto [j, i] = candidates[c];
