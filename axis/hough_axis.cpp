@@ -5,6 +5,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <optional>
 #include <cmath>
 
 #include "axis/major_bins.hpp"
@@ -27,21 +28,63 @@ std::vector<Eigen::Vector3d> fibonacci_hemisphere(int n) {
   return d;
 }
 
-double median(std::vector<double> v) {
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
+double quantile(std::vector<double> v, double q) {
+  const auto k = static_cast<std::ptrdiff_t>(std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5)));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[static_cast<std::size_t>(k)];
 }
 
-struct Centre {
-  Eigen::Vector2d c = Eigen::Vector2d::Zero();
-  double weight = 0.0;
+/// One wall from the positions (along the wall's normal direction u) of the points whose normals face
+/// it: a 1D Hough vote (histogram of positions, 3-bin smoothed) and the outermost local peak holding at
+/// least 30% of the largest, refined to the median of the points near it. The hull is the outer boundary
+/// of the free space: clutter with the same normal (a post's face, a board's top, the duct's underside)
+/// lies inside it, and a median over the whole group was pulled inwards by it.
+double wall_position(const std::vector<double>& x, double bin, bool outer_is_low) {
+  const double lo = quantile(x, 0.0), hi = quantile(x, 1.0);
+  const int nb = static_cast<int>(std::ceil((hi - lo) / bin)) + 1;
+  std::vector<double> h(static_cast<std::size_t>(nb), 0.0), hs(h.size(), 0.0);
+  for (double v : x) h[static_cast<std::size_t>(std::clamp(static_cast<int>((v - lo) / bin), 0, nb - 1))] += 1.0;
+  for (int b = 0; b < nb; ++b)
+    for (int d = -1; d <= 1; ++d)
+      if (b + d >= 0 && b + d < nb) hs[static_cast<std::size_t>(b)] += h[static_cast<std::size_t>(b + d)];
+  const double top = *std::max_element(hs.begin(), hs.end());
+  auto at = [&](int b) { return b >= 0 && b < nb ? hs[static_cast<std::size_t>(b)] : -1.0; };
+  int peak = -1;
+  for (int i = 0; i < nb && peak < 0; ++i) {
+    const int b = outer_is_low ? i : nb - 1 - i;
+    if (at(b) >= 0.3 * top && at(b) >= at(b - 1) && at(b) >= at(b + 1)) peak = b;
+  }
+  double c = lo + (peak + 0.5) * bin;
+  for (int it = 0; it < 3; ++it) {
+    std::vector<double> near;
+    for (double v : x)
+      if (std::abs(v - c) <= (it == 0 ? 2.0 : 1.5) * bin) near.push_back(v);
+    if (near.empty()) break;
+    c = quantile(near, 0.5);
+  }
+  return c;
+}
+
+/// What the in-plane normals of one station voted for.
+struct StationVote {
+  enum class Kind { none, walled, round } kind = Kind::none;
+  /// Walled: up to two dominant normal directions u, each with the wall on its -u side (normals along
+  /// +u, position `lo` along u) and on its +u side (normals along -u, `hi`), if voted for.
+  struct Direction {
+    Eigen::Vector2d u = Eigen::Vector2d::UnitX();
+    std::optional<double> lo, hi;
+    std::size_t n_lo = 0, n_hi = 0;
+    bool lateral() const { return std::abs(u.x()) >= std::abs(u.y()); }
+  };
+  Direction dir[2];
+  double share = 0.0;  ///< walled: share of the normals along the two directions; round: lines meeting at the centre
+  Eigen::Vector2d round_centre = Eigen::Vector2d::Zero();
 };
 
-/// Centre of a cross-section from in-plane points and unit normals (inward, towards the origin).
-Centre hough_centre(const std::vector<Eigen::Vector2d>& p, const std::vector<Eigen::Vector2d>& n, double r,
-                    double cell) {
-  Centre out;
+/// A station's votes from in-plane points and unit normals (inward, towards the origin).
+StationVote hough_vote(const std::vector<Eigen::Vector2d>& p, const std::vector<Eigen::Vector2d>& n, double r,
+                       double cell, double bin, std::size_t min_wall) {
+  StationVote out;
   if (p.size() < 20) return out;
   // Vote 1: normal angles modulo 180 deg, 36 bins of 5 deg (3-bin smoothed).
   const int B = 36;
@@ -62,33 +105,36 @@ Centre hough_centre(const std::vector<Eigen::Vector2d>& p, const std::vector<Eig
   }
   const double total = static_cast<double>(n.size());
   if (a2 >= 0 && (hs[a1] + hs[a2]) >= 0.5 * total && hs[a2] >= 0.1 * total) {
-    // Walled section: for each dominant direction u, the two wall groups (normals along +u and -u);
-    // the centre's coordinate along u is the midpoint of their median positions.
-    Eigen::Matrix2d A;
-    Eigen::Vector2d rhs;
-    int row = 0;
-    for (int a : {a1, a2}) {
-      const double ang = (a + 0.5) * M_PI / B;
+    // Walled section: for each dominant direction u, the two wall groups (normals along +u and -u), each
+    // placed by its own 1D vote. A group may be missing (the floor lost to grazing incidence far ahead,
+    // the ceiling above the scanner): the caller completes it from the tunnel's typical size.
+    const double cos10 = std::cos(10.0 * M_PI / 180);
+    for (int k = 0; k < 2; ++k) {
+      const double ang = ((k == 0 ? a1 : a2) + 0.5) * M_PI / B;
       Eigen::Vector2d u(std::cos(ang), std::sin(ang));
       // Refine u as the mean normal (sign-aligned) of its group.
       Eigen::Vector2d m = Eigen::Vector2d::Zero();
       for (const auto& v : n)
-        if (std::abs(v.dot(u)) > std::cos(10.0 * M_PI / 180)) m += v.dot(u) > 0 ? v : Eigen::Vector2d(-v);
+        if (std::abs(v.dot(u)) > cos10) m += v.dot(u) > 0 ? v : Eigen::Vector2d(-v);
       if (m.norm() > 0) u = m.normalized();
+      if (std::abs(u.x()) >= std::abs(u.y()) ? u.x() < 0 : u.y() < 0) u = -u;  // +x or +y: roles by sign
       std::vector<double> plus, minus;
       for (std::size_t i = 0; i < p.size(); ++i) {
         const double c = n[i].dot(u);
-        if (c > std::cos(10.0 * M_PI / 180)) plus.push_back(p[i].dot(u));
-        if (c < -std::cos(10.0 * M_PI / 180)) minus.push_back(p[i].dot(u));
+        if (c > cos10) plus.push_back(p[i].dot(u));
+        if (c < -cos10) minus.push_back(p[i].dot(u));
       }
-      if (plus.size() < 5 || minus.size() < 5) return out;
-      A.row(row) = u.transpose();
-      rhs(row) = 0.5 * (median(plus) + median(minus));
-      ++row;
+      StationVote::Direction& d = out.dir[k];
+      d.u = u;
+      d.n_lo = plus.size();
+      d.n_hi = minus.size();
+      if (plus.size() >= min_wall) d.lo = wall_position(plus, bin, true);
+      if (minus.size() >= min_wall) d.hi = wall_position(minus, bin, false);
     }
-    if (std::abs(A.determinant()) < 0.3) return out;
-    out.c = A.inverse() * rhs;
-    out.weight = std::min(1.0, (hs[a1] + hs[a2]) / total);
+    if (std::abs(out.dir[0].u.x() * out.dir[1].u.y() - out.dir[0].u.y() * out.dir[1].u.x()) < 0.3) return out;
+    if (out.dir[0].lateral() == out.dir[1].lateral()) return out;
+    out.kind = StationVote::Kind::walled;
+    out.share = std::min(1.0, (hs[a1] + hs[a2]) / total);
     return out;
   }
   // Round section: every normal line votes for the cells along it, between 0.3 r and 3 r inwards.
@@ -103,6 +149,7 @@ Centre hough_centre(const std::vector<Eigen::Vector2d>& p, const std::vector<Eig
   const std::size_t k = static_cast<std::size_t>(std::max_element(acc.begin(), acc.end()) - acc.begin());
   Eigen::Vector2d peak((static_cast<double>(k % G) + 0.5) * cell - 3 * r, (static_cast<double>(k / G) + 0.5) * cell - 3 * r);
   // Refine: least-squares meeting point of the normal lines passing within 2 cells of the peak.
+  double share = 0.0;
   for (int it = 0; it < 3; ++it) {
     Eigen::Matrix2d M = Eigen::Matrix2d::Zero();
     Eigen::Vector2d b = Eigen::Vector2d::Zero();
@@ -116,10 +163,64 @@ Centre hough_centre(const std::vector<Eigen::Vector2d>& p, const std::vector<Eig
     }
     if (used < 10 || std::abs(M.determinant()) < 1e-9) break;
     peak = M.ldlt().solve(b);
-    out.weight = static_cast<double>(used) / total;
+    share = static_cast<double>(used) / total;
   }
-  out.c = peak;
+  // The lines of a round bore meet at its centre; where most do not (a walled section whose walls are
+  // too rough or too sparse to dominate the normal histogram), the peak is noise, not a centre.
+  if (share < 0.5) return out;
+  out.kind = StationVote::Kind::round;
+  out.round_centre = peak;
+  out.share = share;
   return out;
+}
+
+/// A station's centre from its vote, completing missing or inconsistent walls from the typical wall
+/// spacing (lateral, vertical) measured on the other stations, as the slices detector does.
+struct Centre {
+  Eigen::Vector2d c = Eigen::Vector2d::Zero();
+  double weight = 0.0;
+};
+Centre resolve(const StationVote& v, const std::optional<double> typical[2]) {
+  Centre out;
+  if (v.kind == StationVote::Kind::round) return {v.round_centre, v.share};
+  if (v.kind != StationVote::Kind::walled) return out;
+  Eigen::Matrix2d A;
+  Eigen::Vector2d rhs;
+  bool prior = false;
+  for (int k = 0; k < 2; ++k) {
+    const StationVote::Direction& d = v.dir[k];
+    const std::optional<double>& typ = typical[d.lateral() ? 0 : 1];
+    double c;
+    if (d.lo && d.hi && (!typ || std::abs((*d.hi - *d.lo) - *typ) <= 0.15 * *typ)) {
+      c = 0.5 * (*d.lo + *d.hi);
+    } else if (typ && (d.lo || d.hi)) {
+      // One wall missing, or the pair off the typical spacing (one of them is clutter): keep the
+      // stronger wall, the centre half a typical spacing from it.
+      const bool use_lo = d.lo && (!d.hi || d.n_lo >= d.n_hi);
+      c = use_lo ? *d.lo + 0.5 * *typ : *d.hi - 0.5 * *typ;
+      prior = true;
+    } else {
+      return out;
+    }
+    A.row(k) = d.u.transpose();
+    rhs(k) = c;
+  }
+  out.c = A.inverse() * rhs;
+  out.weight = v.share * (prior ? 0.25 : 1.0);
+  return out;
+}
+
+/// Median wall spacing per role (0 lateral, 1 vertical) over the stations with both walls voted for;
+/// unset with fewer than 3 such stations.
+void typical_spacing(const std::vector<StationVote>& votes, std::optional<double> typical[2]) {
+  for (int role = 0; role < 2; ++role) {
+    std::vector<double> sep;
+    for (const StationVote& v : votes)
+      if (v.kind == StationVote::Kind::walled)
+        for (const auto& d : v.dir)
+          if ((d.lateral() ? 0 : 1) == role && d.lo && d.hi) sep.push_back(*d.hi - *d.lo);
+    typical[role] = sep.size() >= 3 ? std::optional<double>(quantile(sep, 0.5)) : std::nullopt;
+  }
 }
 
 }  // namespace
@@ -147,15 +248,22 @@ AxisResult detect_axis_hough(const PointCloud& cloud, const HoughAxisConfig& cfg
         const std::vector<Eigen::Vector3d> dirs = fibonacci_hemisphere(cfg.sphere_directions);
         const double sin_tol = std::sin(cfg.sphere_tolerance_deg * M_PI / 180.0);
         const BoxSearch search(working.points);
+        const double bin = std::max(voxel, r / 50.0);  // wall position votes: the inlier distance of slices
         for (int it = 0; it < cfg.iterations; ++it) {
-          const NaturalAxis axis = NaturalAxis(*curve, {}, cfg.assess.gravity).resampled(spacing);
+          // One station past each end along the end tangents, so the curve can grow to the data's ends
+          // (stations past the data get no vote and are trimmed below).
+          std::vector<Eigen::Vector3d> ext = *curve;
+          const Eigen::Vector3d t0 = (ext[1] - ext[0]).normalized(), t1 = (ext.back() - ext[ext.size() - 2]).normalized();
+          ext.insert(ext.begin(), ext.front() - spacing * t0);
+          ext.push_back(ext.back() + spacing * t1);
+          const NaturalAxis axis = NaturalAxis(ext, {}, cfg.assess.gravity).resampled(spacing);
           const int n = static_cast<int>(axis.size());
-          std::vector<Eigen::Vector3d> centre(n);
-          std::vector<double> weight(n, 0.0), t(n);
+          std::vector<StationVote> vote(n);
+          std::vector<Eigen::Vector3d> origin(n), lat(n), down(n);
+          const std::vector<double>& t = axis.arc_length();
           tbb::parallel_for(0, n, [&](int k) {
-            t[k] = axis.arc_length()[k];
             const AxisFrame f = axis.frame_at(t[k]);
-            centre[k] = f.origin;
+            origin[k] = f.origin;
             OrientedBox box;
             box.center = f.origin;
             box.rotation = f.rotation();
@@ -181,6 +289,8 @@ AxisResult detect_axis_hough(const PointCloud& cloud, const HoughAxisConfig& cfg
             Eigen::Vector3d d = eig.eigenvectors().col(0);
             if (d.dot(f.tangent) < 0) d = -d;
             const Eigen::Vector3d g = gravity_reference(d, cfg.assess.gravity), l = g.cross(d);
+            lat[k] = l;
+            down[k] = g;
             std::vector<Eigen::Vector2d> p2, n2;
             for (std::size_t i : idx) {
               const Eigen::Vector3d q = working.points[i].cast<double>() - f.origin;
@@ -194,24 +304,49 @@ AxisResult detect_axis_hough(const PointCloud& cloud, const HoughAxisConfig& cfg
               p2.push_back(pp);
               n2.push_back(v);
             }
-            const Centre c = hough_centre(p2, n2, r, std::max(voxel, r / 25.0));
-            if (c.weight <= 0) return;
-            centre[k] = f.origin + c.c.x() * l + c.c.y() * g;
-            weight[k] = c.weight;
+            vote[k] = hough_vote(p2, n2, r, std::max(voxel, r / 25.0), bin, 10);
           });
-          std::vector<double> tt;
+          std::optional<double> typical[2];
+          typical_spacing(vote, typical);
           Eigen::MatrixXd Y(n, 3);
+          std::vector<double> weight(n, 0.0);
           int used = 0, first = -1, last = -1;
           for (int k = 0; k < n; ++k) {
-            Y.row(k) = centre[k].transpose();
-            if (weight[k] > 0) ++used, last = k, first = first < 0 ? k : first;
+            const Centre c = resolve(vote[k], typical);
+            Y.row(k) = origin[k].transpose();
+            if (c.weight <= 0) continue;
+            Y.row(k) = (origin[k] + c.c.x() * lat[k] + c.c.y() * down[k]).transpose();
+            weight[k] = c.weight;
+            ++used, last = k, first = first < 0 ? k : first;
           }
           if (used < 3) {
             msg = "fewer than 3 stations with a Hough centre";
             return std::nullopt;
           }
           const std::vector<double> t_out(t.begin() + first, t.begin() + last + 1);
-          const Eigen::MatrixXd sm = local_quadratic_smooth(t, Y, weight, r, t_out);
+          Eigen::MatrixXd sm = local_quadratic_smooth(t, Y, weight, r, t_out);
+          // A centre voted for by clutter (a wall pair that passed the size test, a stray round peak) lies
+          // off the smoothed curve: drop centres more than 3 robust sigmas (and more than the wall-vote bin)
+          // off it and smooth again.
+          std::vector<double> res;
+          for (int k = first; k <= last; ++k)
+            if (weight[k] > 0 && sm.row(k - first).allFinite()) res.push_back((Y.row(k) - sm.row(k - first)).norm());
+          if (res.size() >= 3) {
+            const double cut = std::max(3.0 * 1.4826 * quantile(res, 0.5), 2.0 * bin);
+            bool dropped = false;
+            for (int k = first; k <= last; ++k)
+              if (weight[k] > 0 && sm.row(k - first).allFinite() && (Y.row(k) - sm.row(k - first)).norm() > cut)
+                weight[k] = 0.0, dropped = true;
+            if (dropped) {
+              while (first <= last && weight[first] <= 0) ++first;
+              while (last >= first && weight[last] <= 0) --last;
+              if (last - first < 2) {
+                msg = "fewer than 3 stations with a Hough centre";
+                return std::nullopt;
+              }
+              sm = local_quadratic_smooth(t, Y, weight, r, std::vector<double>(t.begin() + first, t.begin() + last + 1));
+            }
+          }
           std::vector<Eigen::Vector3d> next;
           for (Eigen::Index i = 0; i < sm.rows(); ++i)
             if (sm.row(i).allFinite()) next.push_back(sm.row(i).transpose());

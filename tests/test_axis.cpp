@@ -523,12 +523,7 @@ TEST_P(Detector, SimulatedTunnel) {
     EXPECT_LT(d.mean_m, 0.05);
   }
   std::printf("AXIS_MEAN tunnel %s mean %.4f max %.4f\n", method_name(GetParam()), d.mean_m, d.max_m);
-  if (GetParam() == AxisMethod::hough) {
-    // Issue #4's 5 cm target is not met by hough on the rough tunnel (12.9 cm mean; 2.9 cm on the
-    // finished one): the normals of cut rock scatter off the great circle. Recorded in docs/axis.md,
-    // held to 15 cm so a regression fails.
-    EXPECT_LT(d.mean_m, 0.15);
-  } else if (robust(GetParam())) {
+  if (robust(GetParam())) {
     EXPECT_LT(d.mean_m, 0.05);
   }
 }
@@ -607,8 +602,7 @@ TEST_P(Detector, SimulatedJunctionScansFollowTheMainTunnel) {
     const AxisResult r = detect_axis(js.cloud, GetParam());
     // A status, not garbage: features sees no linear feature on rough walls, pca's one line through two
     // arms is not a tunnel (scan 15).
-    if ((GetParam() == AxisMethod::features || GetParam() == AxisMethod::pca || GetParam() == AxisMethod::hough) &&
-        r.status == AxisStatus::no_axis_found)
+    if ((GetParam() == AxisMethod::features || GetParam() == AxisMethod::pca) && r.status == AxisStatus::no_axis_found)
       continue;
     ASSERT_EQ(r.status, AxisStatus::ok) << "scan " << js.index << ": " << r.message;
     double max_near = 0, into_side = 0;
