@@ -66,3 +66,11 @@ if(TARGET slidemap_simulation)
   target_link_libraries(slidemap-bench-simulation PRIVATE slidemap_simulation TBB::tbb)
   set_target_properties(slidemap-bench-simulation PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 endif()
+
+# ---- registration time against tunnel length, time per stage (issues 5, 6, 9) -------------------
+if(TARGET slidemap_registration AND TARGET slidemap_simulation)
+  # slidemap-bench-length simulate|run: see bench/bench_length.cpp and docs/benchmarks.md "Tunnel length".
+  add_executable(slidemap-bench-length bench_length.cpp)
+  target_link_libraries(slidemap-bench-length PRIVATE slidemap_bench_common slidemap_simulation CLI11::CLI11 TBB::tbb)
+  set_target_properties(slidemap-bench-length PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+endif()

@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: GPL-3.0-or-later
 # Regenerates every figure of docs/benchmarks.md (sections "Peer comparison", "Micro-benchmarks",
-# "Scaling"). Usage: bash bench/run_all.sh [BUILD_DIR] [OUT_DIR]   (from the repository root)
+# "Scaling", "Tunnel length", "Time per stage"). Usage: bash bench/run_all.sh [BUILD_DIR] [OUT_DIR]   (from the repository root)
 # Needs: bash scripts/install-deps.sh --bench. Takes about half an hour on 2 cores.
 set -euo pipefail
 build=${1:-build-bench}
 out=${2:-$build/bench-out}
 pairs=${PAIRS:-3}
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DSLIDEMAP_BUILD_BENCH=ON >/dev/null
-cmake --build "$build" -j2 --target slidemap slidemap-bench slidemap-microbench
+cmake --build "$build" -j2 --target slidemap slidemap-bench slidemap-microbench slidemap-bench-length
 mkdir -p "$out/micro"
 
 # 1. Peer comparison: simulated worlds and the shared real pair, every method on the same voxel grid.
@@ -38,3 +38,8 @@ for m in Slide Fusion; do
   done
 done
 /usr/bin/python3 bench/micro_report.py "$out/micro"
+
+# 4. Tunnel length: merged scans seeing 10-80 m of one simulated tunnel, slide and fusion, 1 and 2
+# threads, one process per size, method and thread count (peak RSS per size); then the stage times
+# of one ~150k-point pair (the simulated tunnel's first pair, raw points), 1 and 2 threads.
+bash bench/run_length.sh "$build" "$out/length"

@@ -1,0 +1,136 @@
+#!/usr/bin/python3
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Tables, growth fits and a plot from slidemap-bench-length's JSON lines, as run by run_all.sh:
+
+  length_report.py OUT/length      reads length.jsonl (length scaling) and stages.jsonl (the stage
+                                   pair, 1 and 2 threads); writes length.md and bench_length.png
+"""
+import json
+import math
+import os
+import sys
+
+STAGES = ["axis", "partition", "images", "compare", "transform", "refine", "other"]
+
+
+def load(path):
+    rows = []
+    if os.path.exists(path):
+        for line in open(path):
+            line = line.strip()
+            if line.startswith("{") and '"ms"' in line:
+                rows.append(json.loads(line))
+    return rows
+
+
+def seen(r):
+    # Tunnel seen: the base scan's 1st-99th percentile along the true centreline.
+    return r["info"]["scans"][0]["seen_m"]
+
+
+def slope(xs, ys):
+    lx, ly = [math.log(x) for x in xs], [math.log(max(y, 1e-3)) for y in ys]
+    mx, my = sum(lx) / len(lx), sum(ly) / len(ly)
+    den = sum((x - mx) ** 2 for x in lx)
+    return sum((x - mx) * (y - my) for x, y in zip(lx, ly)) / den if den > 0 else float("nan")
+
+
+def length_section(rows, out, d):
+    if not rows:
+        return
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["method"], r["threads"]), []).append(r)
+    out.append("| method | threads | max range (m) | tunnel seen (m) | points per scan | images | total (ms) | axis | partition | images | compare | transform | refine | point error (m) | status | peak RSS (MB) |")
+    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|")
+    fits = []
+    for (m, th), v in sorted(groups.items()):
+        v.sort(key=seen)
+        for r in v:
+            ms = r["ms"]
+            pts = f"{r['points_base']:,} / {r['points_new']:,}"
+            out.append(f"| {m} | {th} | {r['info']['max_range_m']:g} | {seen(r):.1f} | {pts} | {r['images']} | {ms['total']:.0f} | "
+                       + " | ".join(f"{ms.get(s, 0):.0f}" for s in STAGES[:-1])
+                       + f" | {r['error_m']:.3f} | {r['status']} | {r['peak_rss_mb']:.0f} |")
+        if len(v) >= 2:
+            xs = [seen(r) for r in v]
+            parts = [f"total L^{slope(xs, [r['ms']['total'] for r in v]):.2f}"]
+            for s in STAGES[:-1]:
+                ys = [r["ms"].get(s, 0) for r in v]
+                if min(ys) > 1:
+                    parts.append(f"{s} L^{slope(xs, ys):.2f}")
+            pts = [0.5 * (r["points_base"] + r["points_new"]) for r in v]
+            parts.append(f"points L^{slope(xs, pts):.2f}")
+            fits.append(f"- {m}, {th} thread{'s' if th > 1 else ''}: " + ", ".join(parts))
+    out.append("\nLog-log fits against the tunnel seen, L (least squares over the sizes above):\n")
+    out += fits
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for (m, th), v in sorted(groups.items()):
+            xs = [seen(r) for r in v]
+            axes[0].plot(xs, [r["ms"]["total"] for r in v], "o-", label=f"{m}, {th} thread(s)")
+        axes[0].set_title("end to end")
+        for (m, th), v in sorted(groups.items()):
+            if m != "fusion" or th != max(t for mm, t in groups if mm == "fusion"):
+                continue
+            xs = [seen(r) for r in v]
+            for s in STAGES[:-1]:
+                ys = [r["ms"].get(s, 0) for r in v]
+                if max(ys) > 1:
+                    axes[1].plot(xs, ys, "o-", label=s)
+            axes[1].set_title(f"fusion per stage, {th} thread(s)")
+        for ax in axes:
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("tunnel seen by the base scan (m)")
+            ax.set_ylabel("time (ms)")
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(os.path.join(d, "bench_length.png"), dpi=110)
+    except ImportError:
+        pass
+
+
+def stage_section(rows, out):
+    if not rows:
+        return
+    cols = sorted({(r["method"], r["threads"]) for r in rows})
+    by = {(r["method"], r["threads"]): r for r in rows}
+    r0 = rows[0]
+    out.append(f"\nStage pair: `{r0['pair']}`, {r0['points_base']:,} / {r0['points_new']:,} points, "
+               f"{r0['images']} images (both scans), medians of {r0['repeats']} runs.\n")
+    head = " | ".join(f"{m}, {t} thread{'s' if t > 1 else ''} (ms)" for m, t in cols)
+    out.append(f"| stage | {head} |")
+    out.append("|---|" + "---:|" * len(cols))
+    for s in STAGES + ["total"]:
+        vals = [by[c]["ms"].get(s) for c in cols]
+        if all(v is None or v < 0.05 for v in vals):
+            continue
+        out.append(f"| {s} | " + " | ".join("" if v is None else f"{v:.1f}" for v in vals) + " |")
+    out.append("| point error (m) | " + " | ".join(f"{by[c]['error_m']:.3f}" for c in cols) + " |")
+    out.append("| status | " + " | ".join(by[c]["status"] for c in cols) + " |")
+    out.append("| peak RSS (MB) | " + " | ".join(f"{by[c]['peak_rss_mb']:.0f}" for c in cols) + " |")
+    sp = []
+    for m in sorted({m for m, _ in cols}):
+        if (m, 1) in by and (m, 2) in by:
+            a, b = by[(m, 1)]["ms"], by[(m, 2)]["ms"]
+            sp.append(f"{m}: " + ", ".join(f"{s} {a[s] / b[s]:.2f}x" for s in STAGES + ["total"] if s in a and s in b and b[s] > 1))
+    if sp:
+        out.append("\nSpeed-up of 2 threads over 1 (time with 1 / time with 2): " + "; ".join(sp) + ".")
+
+
+def main(d):
+    out = []
+    length_section(load(os.path.join(d, "length.jsonl")), out, d)
+    stage_section(load(os.path.join(d, "stages.jsonl")), out)
+    with open(os.path.join(d, "length.md"), "w") as f:
+        f.write("\n".join(out) + "\n")
+    print("\n".join(out))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])

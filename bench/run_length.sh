@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: GPL-3.0-or-later
+# Registration time against tunnel length, and the time per stage of one ~150k-point pair
+# (docs/benchmarks.md "Tunnel length" and "Time per stage"). Usage, from the repository root, after a
+# build with -DSLIDEMAP_BUILD_BENCH=ON:  bash bench/run_length.sh [BUILD_DIR] [OUT_DIR]
+# LENGTHS, REPEATS, THREADS override the defaults. Writes OUT_DIR/{length,stages}.jsonl, length.md,
+# bench_length.png. About 15 minutes on 2 idle cores.
+set -euo pipefail
+build=${1:-build-bench}
+out=${2:-$build/bench-out/length}
+lengths=${LENGTHS:-10,20,40,80}
+repeats=${REPEATS:-3}
+threads=${THREADS:-1 2}
+mkdir -p "$out"
+bin="$build/slidemap-bench-length"
+log_load() { echo "{\"load\": \"$(cut -d' ' -f1-3 /proc/loadavg)\", \"utc\": \"$(date -u +%FT%TZ)\", \"what\": \"$1\"}"; }
+
+# Tunnel length: simulated once (data reused when already there).
+if [[ ! -f "$out/data/length-${lengths##*,}/info.json" ]]; then
+  "$bin" simulate --out "$out/data" --lengths "$lengths" --voxel 0.02 >"$out/simulate.jsonl"
+fi
+: >"$out/length.jsonl"
+for t in $threads; do
+  for m in slide fusion; do
+    for L in ${lengths//,/ }; do
+      log_load "length $L $m $t" >>"$out/length.jsonl"
+      "$bin" run --pair "$out/data/length-$L" --method "$m" --threads "$t" --repeats "$repeats" | tee -a "$out/length.jsonl" | cut -c1-160
+    done
+  done
+done
+
+# Stage times: the simulated tunnel's first pair, raw points (~150k per scan).
+if [[ ! -f "$out/data/stage-pair/poses_kitti.txt" ]]; then
+  "$build/slidemap" simulate tunnel --raw --scans 2 --seed 1 --out "$out/data/stage-pair" >/dev/null
+fi
+: >"$out/stages.jsonl"
+for t in $threads; do
+  for m in slide fusion; do
+    log_load "stages $m $t" >>"$out/stages.jsonl"
+    "$bin" run --pair "$out/data/stage-pair" --method "$m" --threads "$t" --repeats "$((repeats + 2))" | tee -a "$out/stages.jsonl" | cut -c1-160
+  done
+done
+log_load "end" >>"$out/stages.jsonl"
+/usr/bin/python3 bench/length_report.py "$out"
