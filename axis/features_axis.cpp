@@ -78,13 +78,16 @@ AxisResult detect_axis_features(const PointCloud& cloud, const FeaturesAxisConfi
           refl[i] = std::log1p(std::max(0.0f, working.intensity[i]) / std::max(0.2, cos_i));
         }
         std::vector<std::size_t> cand;
+        std::vector<double> station_median(members.size(), 0.0);
         int observed = 0;
-        for (const auto& m : members) {
+        for (std::size_t k = 0; k < members.size(); ++k) {
+          const auto& m = members[k];
           if (m.size() < 20) continue;
           ++observed;
           std::vector<double> li;
           for (std::size_t i : m) li.push_back(refl[i]);
           const double med = median(li);
+          station_median[k] = med;
           std::vector<double> dev;
           for (double v : li) dev.push_back(std::abs(v - med));
           const double mad = std::max(1.4826 * median(dev), 1e-6);
@@ -139,10 +142,22 @@ AxisResult detect_axis_features(const PointCloud& cloud, const FeaturesAxisConfi
         for (int k = 0; k < stations; ++k) {
           const auto& m = per[static_cast<std::size_t>(k)];
           if (m.empty()) continue;
-          std::vector<double> ss, xs, ys;
-          for (std::size_t i : m) ss.push_back(loc[i].s), xs.push_back(loc[i].x), ys.push_back(loc[i].y);
+          std::vector<double> ss;
+          for (std::size_t i : m) ss.push_back(loc[i].s);
           t.push_back(median(ss));
-          off.emplace_back(median(xs), median(ys));
+          // Sub-voxel position: the feature is often narrower than a working voxel, so its voxels' centres
+          // snap to the grid (measured: a tape's station positions jumped between two values 2.3 cm apart).
+          // A voxel's intensity is the mean of its points', so its excess over the station's median
+          // says how much of it is feature: the excess-weighted mean of the voxels near the cluster
+          // interpolates between grid positions.
+          Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+          double wsum = 0.0;
+          for (std::size_t i : members[static_cast<std::size_t>(k)]) {
+            const Eigen::Vector2d q(loc[i].x, loc[i].y);
+            const double e = refl[i] - station_median[static_cast<std::size_t>(k)];
+            if (e > 0 && (q - c).norm() <= width) sum += e * q, wsum += e;
+          }
+          off.push_back(sum / wsum);  // the station's candidates lie within width of c: wsum > 0
           ox.push_back(off.back().x());
           oy.push_back(off.back().y());
           w.push_back(std::min<double>(1.0, static_cast<double>(m.size()) / 3.0));

@@ -273,11 +273,8 @@ void expect_axis(const AxisResult& r, const NaturalAxis& truth, double tol_m, co
   for (double c : r.axis.confidence()) EXPECT_TRUE(c >= 0 && c <= 1);
 }
 
-/// Issue #4 asks for 1 cm on the analytic clouds. `features` misses it: the 6 cm tape is about one
-/// working voxel wide, so each station's tape position jitters by up to half a voxel (measured 11.6 mm
-/// max on the cylinder, 12.9 mm on the bent pipe; docs/axis.md, "Known shortfalls"). Held at 1.4 cm so
-/// a regression fails.
-double analytic_tolerance(AxisMethod m) { return m == AxisMethod::features ? 0.014 : 0.01; }
+/// Issue #4 asks for 1 cm on the analytic clouds, from every detector.
+double analytic_tolerance(AxisMethod) { return 0.01; }
 
 TEST_P(Detector, StraightCylinderWithin1cm) {
   const Scene s = straight_cylinder(0.0);
