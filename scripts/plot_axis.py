@@ -35,6 +35,7 @@ import os
 import shutil
 import subprocess
 import sys
+import textwrap
 
 import numpy as np
 
@@ -258,16 +259,28 @@ def cmd_plot(a):
     i = a.scan
     pts = read_pcd_xyz(seq.scans[i])
     truth = seq.truth(i)
-    # The scan's horizontal major axis: the side view is the vertical plane through it (thesis III.2.3
-    # projects on the planes of the covariance axes; here gravity stays vertical so heights read true).
-    xy = pts[:, :2] - pts[:, :2].mean(axis=0)
+    # The horizontal major axis of the main passage's points (those within 3 m of its true centerline,
+    # so a side passage does not tilt it): the side view is the vertical plane through it (thesis
+    # III.2.3 projects on the planes of the covariance axes; here gravity stays vertical so heights read
+    # true).
+    near_main, _ = project(pts[:: max(1, len(pts) // 20000)], truth)
+    main_pts = pts[:: max(1, len(pts) // 20000)][near_main < 3.0]
+    if len(main_pts) < 100:
+        main_pts = pts
+    xy = main_pts[:, :2] - main_pts[:, :2].mean(axis=0)
     w, v = np.linalg.eigh(xy.T @ xy)
     e1 = v[:, np.argmax(w)]
     if e1[0] < 0:
         e1 = -e1
     rng = np.random.default_rng(0)
     show = pts[rng.choice(len(pts), min(len(pts), a.max_points), replace=False)]
-    lo, hi = (show[:, :2] @ e1).min() - 1.0, (show[:, :2] @ e1).max() + 1.0
+    # Panel extents from the bulk of the points (a few stray far returns would squash the tunnel).
+    along = pts[:, :2] @ e1
+    q = (a.extent_quantile, 1.0 - a.extent_quantile)
+    lo, hi = np.quantile(along, q) + [-0.5, 0.5]
+    xlim = np.quantile(pts[:, 0], q) + [-0.5, 0.5]
+    ylim = np.quantile(pts[:, 1], q) + [-0.5, 0.5]
+    zlim = np.quantile(pts[:, 2], q) + [-0.3, 0.3]
     # The truth drawn over the scan's extent only (it runs the whole world).
     tu = truth[:, :2] @ e1
     truth_shown = truth[(tu > lo) & (tu < hi)]
@@ -315,11 +328,14 @@ def cmd_plot(a):
                 scores.append((m, mean, mx))
             ax_err.set_ylim(0, max(5.0, min(60.0, 1.15 * 100 * dist[ok].max() if ok.any() else 5.0)))
         else:
-            ax_err.text(0.5, 0.5, r.get("message", "")[:70], transform=ax_err.transAxes, ha="center", va="center",
-                        fontsize=7, wrap=True)
+            ax_err.text(0.5, 0.5, "\n".join(textwrap.wrap(r.get("message", ""), 60)[:4]), transform=ax_err.transAxes,
+                        ha="center", va="center", fontsize=6.5)
             ax_err.set_ylim(0, 5)
         ax_err.axhline(5.0, color="0.5", lw=0.6, ls=":")
-        ax_top.set_xlim(*(ax_top.get_xlim()))
+        ax_top.set_xlim(*xlim)
+        ax_top.set_ylim(*ylim)
+        ax_side.set_xlim(lo, hi)
+        ax_side.set_ylim(*zlim)
         ax_top.set_aspect("equal", adjustable="datalim")
         ax_side.set_aspect("equal", adjustable="datalim")
         ax_err.set_xlim(lo, hi)
@@ -337,6 +353,11 @@ def cmd_plot(a):
                  f"and the true centerline (dashed)", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.985))
     fig.savefig(a.out, dpi=a.dpi)
+    try:  # a 256-colour palette: the figures are flat colours, and the docs want them small
+        from PIL import Image
+        Image.open(a.out).convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(a.out, optimize=True)
+    except ImportError:
+        pass
     print(f"wrote {a.out} ({os.path.getsize(a.out) // 1024} kB)")
     for m, mean, mx in scores:
         print(f"  {m}: mean {mean:.1f} cm, max {mx:.1f} cm")
@@ -352,6 +373,8 @@ def main():
     p.add_argument("--title", default=None)
     p.add_argument("--max-points", type=int, default=25000, help="points drawn per panel (random subset)")
     p.add_argument("--dpi", type=int, default=80)
+    p.add_argument("--extent-quantile", type=float, default=0.003,
+                   help="panels span the points between this quantile and 1 minus it, per coordinate")
     s = sub.add_parser("score", help="mean/max distance of each detector's axis to the true centerline")
     s.add_argument("dirs", nargs="+")
     s.add_argument("--scans", default=None, help="comma-separated scan indices (default: all)")
