@@ -73,4 +73,10 @@ if(TARGET slidemap_registration AND TARGET slidemap_simulation)
   add_executable(slidemap-bench-length bench_length.cpp)
   target_link_libraries(slidemap-bench-length PRIVATE slidemap_bench_common slidemap_simulation CLI11::CLI11 TBB::tbb)
   set_target_properties(slidemap-bench-length PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+  if(SLIDEMAP_BUILD_TESTS)
+    add_test(NAME bench_length_smoke
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/length_smoke.sh $<TARGET_FILE:slidemap-bench-length>
+                     ${CMAKE_CURRENT_BINARY_DIR}/length-smoke)
+    set_tests_properties(bench_length_smoke PROPERTIES TIMEOUT 300)
+  endif()
 endif()

@@ -7,12 +7,14 @@
 //       scanner's maximum range set to each R, so a scan sees up to 2R of tunnel. Writes
 //       DIR/range-R/{scans/scan_000.pcd, scans/scan_001.pcd, poses_kitti.txt, info.json}
 //       (info.json: points, tunnel seen along the true centreline).
-//   slidemap-bench-length run --pair DIR --method slide|fusion [--threads N] [--repeats K]
-//       register_pair on DIR's first pair (any folder bench_data's load_dataset reads), median of K
-//       runs, one JSON line on stdout: end-to-end time, the stages, the point error and the peak RSS
-//       of this process (so run one process per size and method).
+//   slidemap-bench-length run --pair DIR [--index I] --method slide|fusion [--threads N[,M]] [--repeats K]
+//       register_pair on DIR's pair I (scans I, I+1) (any folder bench_data's load_dataset reads), median of K
+//       runs, one JSON line on stdout: end-to-end wall and CPU time, the stages, the point error and
+//       the peak RSS of this process (so run one process per size and method). With a list of thread
+//       counts, the runs alternate between them and each gets its own line (the RSS is then shared).
 //
-// Stages: axis (both scans), partition (the oriented box search over both scans' image boxes:
+// Stages: axis (both scans; with AxisResult's own split: prepare = scale estimate and downsampling,
+// detect, assess), partition (the oriented box search over both scans' image boxes:
 // BoxSearch build + one query per image, re-timed here on the very boxes register_slide cut, since
 // make_slide_images reports partition and histograms together), images (the rest of image
 // building: histograms, blur levels, axis extension), compare (both axis orientations: the slide
@@ -205,9 +207,10 @@ std::vector<OrientedBox> image_boxes(const NaturalAxis& axis, double spacing, do
 }
 
 /// Partition as make_slide_images does it: one BoxSearch over the cloud, the box queries in parallel.
-double partition_ms(const PointCloud& cloud, const std::vector<OrientedBox>& boxes, std::size_t& members) {
+double partition_ms(const PointCloud& cloud, const std::vector<OrientedBox>& boxes, std::size_t& members, double& build_ms) {
   const auto t0 = std::chrono::steady_clock::now();
   const BoxSearch search(cloud.points);
+  build_ms += ms_between(t0, std::chrono::steady_clock::now());
   std::vector<std::size_t> found(boxes.size(), 0);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, boxes.size(), 1), [&](const auto& range) {
     for (std::size_t k = range.begin(); k != range.end(); ++k) found[k] = search.query(boxes[k]).size();
@@ -219,81 +222,116 @@ double partition_ms(const PointCloud& cloud, const std::vector<OrientedBox>& box
 
 double median_of(std::vector<double> v) { return median(std::move(v)); }
 
-int cmd_run(const std::string& pair_dir, const std::string& method_name, int threads, int repeats) {
+double cpu_ms() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return 1e3 * (static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec)) +
+         1e-3 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+}
+
+struct RunSeries {
+  std::map<std::string, std::vector<double>> ms;
+  PairResult last;
+  std::size_t members = 0, images = 0;
+};
+
+/// One register_pair run with its stage times appended to `series`.
+void run_once(const PointCloud& base, const PointCloud& cloud_new, PairMethod method, const PairConfig& pc, RunSeries& series) {
+  auto& t = series.ms;
+  const double c0 = cpu_ms();
+  const auto t0 = std::chrono::steady_clock::now();
+  PairResult r = register_pair(base, cloud_new, method, pc);
+  const double total = ms_between(t0, std::chrono::steady_clock::now());
+  t["cpu"].push_back(cpu_ms() - c0);
+  t["total"].push_back(total);
+  t["axis"].push_back(r.axis_ms);
+  t["axis_prepare"].push_back(r.base_axis.timings.prepare_ms + r.new_axis.timings.prepare_ms);
+  t["axis_detect"].push_back(r.base_axis.timings.detect_ms + r.new_axis.timings.detect_ms);
+  t["axis_assess"].push_back(r.base_axis.timings.assess_ms + r.new_axis.timings.assess_ms);
+  double staged = r.axis_ms;
+  if (r.slide && r.slide->images_ms > 0) {
+    const SlideRegistrationResult& s = *r.slide;
+    const auto& ic = pc.fusion.slide.images;
+    const double len = ic.box_length_m > 0 ? ic.box_length_m : 2.0 * ic.box_spacing_m;
+    series.members = 0;
+    const auto bb = image_boxes(s.base_axis_used, ic.box_spacing_m, len, s.max_radius_m);
+    const auto nb = image_boxes(s.new_axis_used, ic.box_spacing_m, len, s.max_radius_m);
+    series.images = bb.size() + nb.size();
+    double build = 0.0;
+    const double part = partition_ms(base, bb, series.members, build) + partition_ms(cloud_new, nb, series.members, build);
+    t["partition"].push_back(part);
+    t["partition_build"].push_back(build);
+    t["slide_images"].push_back(s.images_ms);  // partition + histograms, as measured inside
+    t["images"].push_back(std::max(0.0, s.images_ms - part));
+    t["compare"].push_back(std::max(0.0, s.total_ms - s.images_ms - s.extract_ms));
+    t["compare_chosen"].push_back(s.compare_ms);
+    t["transform"].push_back(s.extract_ms);
+    staged += s.total_ms;
+  }
+  if (method == PairMethod::Fusion || method == PairMethod::FusionNdt) {
+    // register_pair does not pass FusionResult::refine_ms on: the fusion's remainder after the
+    // slide registration is the refinement (downsampling, overlap, ICP, verification).
+    const double refine = std::max(0.0, r.total_ms - staged);
+    t["refine"].push_back(refine);
+    staged += refine;
+  }
+  t["other"].push_back(std::max(0.0, total - staged));
+  series.last = std::move(r);
+}
+
+int cmd_run(const std::string& pair_dir, int index, const std::string& method_name, const std::string& threads_list,
+            int repeats) {
   const PairMethod method = method_name == "slide" ? PairMethod::Slide
                             : method_name == "fusion" ? PairMethod::Fusion
                             : method_name == "fusion-ndt" ? PairMethod::FusionNdt
                                                          : PairMethod::Icp;
   if (method == PairMethod::Icp && method_name != "icp") throw Error(method_name, "method must be icp, slide, fusion or fusion-ndt");
-  std::unique_ptr<tbb::global_control> tc;
-  if (threads > 0)
-    tc = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
-  const BenchDataset ds = load_dataset(pair_dir, 1, "/tmp", 1);
-  if (ds.pairs.empty()) throw Error(pair_dir, "no scan pair");
-  const BenchPair& p = ds.pairs[0];
+  std::vector<int> threads;
+  for (double v : parse_list(threads_list)) threads.push_back(v > 0 ? static_cast<int>(v) : tbb::info::default_concurrency());
+  if (threads.empty()) threads.push_back(tbb::info::default_concurrency());
+  const BenchDataset ds = load_dataset(pair_dir, index + 1, "/tmp", 1);
+  if (static_cast<int>(ds.pairs.size()) <= index) throw Error(pair_dir, "no scan pair " + std::to_string(index));
+  const BenchPair& p = ds.pairs[static_cast<std::size_t>(index)];
   const PointCloud base = io::read_cloud(p.base_path).cloud;
   const PointCloud cloud_new = io::read_cloud(p.new_path).cloud;
   const PairConfig pc;
 
-  std::map<std::string, std::vector<double>> t;
-  PairResult last;
-  std::size_t members = 0, images = 0;
-  for (int k = 0; k < std::max(1, repeats); ++k) {
-    const auto t0 = std::chrono::steady_clock::now();
-    PairResult r = register_pair(base, cloud_new, method, pc);
-    const double total = ms_between(t0, std::chrono::steady_clock::now());
-    t["total"].push_back(total);
-    t["axis"].push_back(r.axis_ms);
-    double staged = r.axis_ms;
-    if (r.slide && r.slide->images_ms > 0) {
-      const SlideRegistrationResult& s = *r.slide;
-      const auto& ic = pc.fusion.slide.images;
-      const double len = ic.box_length_m > 0 ? ic.box_length_m : 2.0 * ic.box_spacing_m;
-      members = 0;
-      const auto bb = image_boxes(s.base_axis_used, ic.box_spacing_m, len, s.max_radius_m);
-      const auto nb = image_boxes(s.new_axis_used, ic.box_spacing_m, len, s.max_radius_m);
-      images = bb.size() + nb.size();
-      const double part = partition_ms(base, bb, members) + partition_ms(cloud_new, nb, members);
-      const double compare = std::max(0.0, s.total_ms - s.images_ms - s.extract_ms);
-      t["partition"].push_back(part);
-      t["images"].push_back(std::max(0.0, s.images_ms - part));
-      t["compare"].push_back(compare);
-      t["compare_chosen"].push_back(s.compare_ms);
-      t["transform"].push_back(s.extract_ms);
-      staged += s.total_ms;
+  // Thread counts interleaved run by run, so a change of the machine's load hits them alike.
+  std::map<int, RunSeries> series;
+  for (int k = 0; k < std::max(1, repeats); ++k)
+    for (int th : threads) {
+      const tbb::global_control tc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(th));
+      run_once(base, cloud_new, method, pc, series[th]);
     }
-    if (method == PairMethod::Fusion || method == PairMethod::FusionNdt) {
-      // register_pair does not pass FusionResult::refine_ms on: the fusion's remainder after the
-      // slide registration is the refinement (downsampling, overlap, ICP, verification).
-      const double refine = std::max(0.0, r.total_ms - staged);
-      t["refine"].push_back(refine);
-      staged += refine;
-    }
-    t["other"].push_back(std::max(0.0, total - staged));
-    last = std::move(r);
+  for (int th : threads) {
+    RunSeries& sr = series[th];
+    const PairResult& last = sr.last;
+    json out = {{"pair", pair_dir},
+                {"pair_label", p.label},
+                {"method", method_name},
+                {"threads", th},
+                {"threads_interleaved", threads},
+                {"repeats", std::max(1, repeats)},
+                {"points_base", base.size()},
+                {"points_new", cloud_new.size()},
+                {"status", last.status},
+                {"registered", last.registered},
+                {"hypotheses", last.hypotheses_tried},
+                {"icp_iterations", last.refine ? last.refine->iterations : 0},
+                {"images", sr.images},
+                {"box_members", sr.members},
+                {"error_m", point_error_m(cloud_new, last.T_base_new, p.T_base_new_true)},
+                {"peak_rss_mb", peak_rss_mb()}};
+    if (last.base_axis.axis.size() >= 2) out["base_axis_length_m"] = last.base_axis.axis.length();
+    if (last.slide) out["base_axis_used_length_m"] = last.slide->base_axis_used.length();
+    json ms;
+    for (auto& [k, v] : sr.ms) ms[k] = median_of(v);
+    out["ms"] = ms;
+    out["total_ms_all"] = sr.ms["total"];
+    std::ifstream info(fs::path(pair_dir) / "info.json");
+    if (info) out["info"] = json::parse(info);
+    std::cout << out.dump() << std::endl;
   }
-  json out = {{"pair", pair_dir},
-              {"method", method_name},
-              {"threads", threads > 0 ? threads : tbb::info::default_concurrency()},
-              {"repeats", std::max(1, repeats)},
-              {"points_base", base.size()},
-              {"points_new", cloud_new.size()},
-              {"status", last.status},
-              {"registered", last.registered},
-              {"hypotheses", last.hypotheses_tried},
-              {"images", images},
-              {"box_members", members},
-              {"error_m", point_error_m(cloud_new, last.T_base_new, p.T_base_new_true)},
-              {"peak_rss_mb", peak_rss_mb()}};
-  if (last.base_axis.axis.size() >= 2) out["base_axis_length_m"] = last.base_axis.axis.length();
-  if (last.slide) out["base_axis_used_length_m"] = last.slide->base_axis_used.length();
-  json ms;
-  for (auto& [k, v] : t) ms[k] = median_of(v);
-  out["ms"] = ms;
-  out["total_ms_all"] = t["total"];
-  std::ifstream info(fs::path(pair_dir) / "info.json");
-  if (info) out["info"] = json::parse(info);
-  std::cout << out.dump() << std::endl;
   return 0;
 }
 
@@ -305,7 +343,8 @@ int main(int argc, char** argv) {
   std::string out = "bench-out/length", ranges = "5,10,20,40", lengths, pair, method = "fusion";
   double world_length = 200.0, voxel = 0.02;
   unsigned seed = 1;
-  int threads = 0, repeats = 3;
+  std::string threads = "0";
+  int repeats = 3, index = 0;
   auto* sim = app.add_subcommand("simulate", "simulate one pair per scanner range");
   sim->add_option("--out", out, "output folder")->capture_default_str();
   sim->add_option("--ranges", ranges, "scanner maximum ranges (m), comma-separated")->capture_default_str();
@@ -315,13 +354,15 @@ int main(int argc, char** argv) {
   sim->add_option("--voxel", voxel, "centre-point voxel of the merged scans (m)")->capture_default_str();
   auto* run = app.add_subcommand("run", "register one pair, print a JSON line");
   run->add_option("--pair", pair, "folder with scans/*.pcd + poses_kitti.txt")->required();
+  run->add_option("--index", index, "pair index: scans index and index + 1")->capture_default_str();
   run->add_option("--method", method, "icp, slide, fusion or fusion-ndt")->capture_default_str();
-  run->add_option("--threads", threads, "TBB threads (0 = all)")->capture_default_str();
+  run->add_option("--threads", threads, "TBB threads (0 = all); a list (1,2) runs them interleaved, one JSON line each")
+      ->capture_default_str();
   run->add_option("--repeats", repeats, "runs (the median is reported)")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   try {
     if (sim->parsed()) return lengths.empty() ? cmd_simulate(out, ranges, world_length, seed) : cmd_submaps(out, lengths, voxel, seed);
-    return cmd_run(pair, method, threads, repeats);
+    return cmd_run(pair, index, method, threads, repeats);
   } catch (const std::exception& e) {
     std::cerr << "slidemap-bench-length: error: " << e.what() << "\n";
     return 1;

@@ -10,17 +10,47 @@ import math
 import os
 import sys
 
-STAGES = ["axis", "partition", "images", "compare", "transform", "refine", "other"]
+STAGES = ["axis", "axis_prepare", "axis_detect", "axis_assess", "slide_images", "partition", "partition_build", "images", "compare", "transform",
+          "refine", "other"]
+NAMES = {"axis": "axis (both scans)", "axis_prepare": "- axis: prepare (scale, voxels)", "axis_detect": "- axis: detect",
+         "axis_assess": "- axis: assess", "slide_images": "slide images (both scans)", "partition": "- partition (box search)", "partition_build": "- - of which the search tree build",
+         "images": "- histograms, blur", "compare": "compare (both orientations)", "transform": "transform (SVD)",
+         "refine": "refine (overlap, ICP, verification)", "other": "other", "total": "**total**", "cpu": "CPU time (all threads)"}
+MAIN = ["axis", "slide_images", "partition", "compare", "transform", "refine"]  # the length table's columns
+
+
+def fix(r):
+    # Older lines lack slide_images: partition + histograms.
+    ms = r["ms"]
+    if "slide_images" not in ms and "partition" in ms:
+        ms["slide_images"] = ms["partition"] + ms.get("images", 0)
+    return r
 
 
 def load(path):
-    rows = []
+    # Result lines, each with the load average logged just before it (run_length.sh's "load" lines).
+    rows, load_now = [], None
     if os.path.exists(path):
         for line in open(path):
             line = line.strip()
-            if line.startswith("{") and '"ms"' in line:
-                rows.append(json.loads(line))
+            if not line.startswith("{"):
+                continue
+            j = json.loads(line)
+            if "load" in j:
+                load_now = j
+            elif "ms" in j:
+                j["load"] = load_now["load"].split()[0] if load_now else "?"
+                j["utc"] = load_now["utc"] if load_now else "?"
+                rows.append(fix(j))
     return rows
+
+
+def load_range(rows):
+    loads = [float(r["load"]) for r in rows if r["load"] != "?"]
+    utc = [r["utc"] for r in rows if r["utc"] != "?"]
+    if not loads:
+        return ""
+    return f"load average (1 min) {min(loads):.1f}-{max(loads):.1f}, {min(utc)[:16].replace('T', ' ')} to {max(utc)[11:16]} UTC"
 
 
 def seen(r):
@@ -41,21 +71,22 @@ def length_section(rows, out, d):
     groups = {}
     for r in rows:
         groups.setdefault((r["method"], r["threads"]), []).append(r)
-    out.append("| method | threads | max range (m) | tunnel seen (m) | points per scan | images | total (ms) | axis | partition | images | compare | transform | refine | point error (m) | status | peak RSS (MB) |")
-    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|")
+    out.append(f"Runs: {load_range(rows)}; medians of {rows[0]['repeats']} runs; stage columns in ms.\n")
+    out.append("| method | threads | nominal length (m) | tunnel seen (m) | points per scan | images | total (ms) | axis | slide images | of which partition | compare | transform | refine | point error (m) | status | peak RSS (MB) | load |")
+    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|")
     fits = []
     for (m, th), v in sorted(groups.items()):
         v.sort(key=seen)
         for r in v:
             ms = r["ms"]
             pts = f"{r['points_base']:,} / {r['points_new']:,}"
-            out.append(f"| {m} | {th} | {r['info']['max_range_m']:g} | {seen(r):.1f} | {pts} | {r['images']} | {ms['total']:.0f} | "
-                       + " | ".join(f"{ms.get(s, 0):.0f}" for s in STAGES[:-1])
-                       + f" | {r['error_m']:.3f} | {r['status']} | {r['peak_rss_mb']:.0f} |")
+            out.append(f"| {m} | {th} | {r['info'].get('length_m', r['info'].get('max_range_m', 0)):g} | {seen(r):.1f} | {pts} | {r['images']} | {ms['total']:.0f} | "
+                       + " | ".join(f"{ms.get(s, 0):.0f}" for s in MAIN)
+                       + f" | {r['error_m']:.3f} | {r['status']} | {r['peak_rss_mb']:.0f} | {r['load']} |")
         if len(v) >= 2:
             xs = [seen(r) for r in v]
             parts = [f"total L^{slope(xs, [r['ms']['total'] for r in v]):.2f}"]
-            for s in STAGES[:-1]:
+            for s in MAIN:
                 ys = [r["ms"].get(s, 0) for r in v]
                 if min(ys) > 1:
                     parts.append(f"{s} L^{slope(xs, ys):.2f}")
@@ -77,7 +108,7 @@ def length_section(rows, out, d):
             if m != "fusion" or th != max(t for mm, t in groups if mm == "fusion"):
                 continue
             xs = [seen(r) for r in v]
-            for s in STAGES[:-1]:
+            for s in MAIN:
                 ys = [r["ms"].get(s, 0) for r in v]
                 if max(ys) > 1:
                     axes[1].plot(xs, ys, "o-", label=s)
@@ -102,15 +133,15 @@ def stage_section(rows, out):
     by = {(r["method"], r["threads"]): r for r in rows}
     r0 = rows[0]
     out.append(f"\nStage pair: `{r0['pair']}`, {r0['points_base']:,} / {r0['points_new']:,} points, "
-               f"{r0['images']} images (both scans), medians of {r0['repeats']} runs.\n")
+               f"{r0['images']} images (both scans), medians of {r0['repeats']} runs; {load_range(rows)}.\n")
     head = " | ".join(f"{m}, {t} thread{'s' if t > 1 else ''} (ms)" for m, t in cols)
     out.append(f"| stage | {head} |")
     out.append("|---|" + "---:|" * len(cols))
-    for s in STAGES + ["total"]:
+    for s in STAGES + ["total", "cpu"]:
         vals = [by[c]["ms"].get(s) for c in cols]
         if all(v is None or v < 0.05 for v in vals):
             continue
-        out.append(f"| {s} | " + " | ".join("" if v is None else f"{v:.1f}" for v in vals) + " |")
+        out.append(f"| {NAMES.get(s, s)} | " + " | ".join("" if v is None else f"{v:.1f}" for v in vals) + " |")
     out.append("| point error (m) | " + " | ".join(f"{by[c]['error_m']:.3f}" for c in cols) + " |")
     out.append("| status | " + " | ".join(by[c]["status"] for c in cols) + " |")
     out.append("| peak RSS (MB) | " + " | ".join(f"{by[c]['peak_rss_mb']:.0f}" for c in cols) + " |")
@@ -118,7 +149,8 @@ def stage_section(rows, out):
     for m in sorted({m for m, _ in cols}):
         if (m, 1) in by and (m, 2) in by:
             a, b = by[(m, 1)]["ms"], by[(m, 2)]["ms"]
-            sp.append(f"{m}: " + ", ".join(f"{s} {a[s] / b[s]:.2f}x" for s in STAGES + ["total"] if s in a and s in b and b[s] > 1))
+            sp.append(f"{m}: " + ", ".join(f"{s} {a[s] / b[s]:.2f}x" for s in ["axis", "slide_images", "compare", "refine", "total"]
+                                           if s in a and s in b and b[s] > 1))
     if sp:
         out.append("\nSpeed-up of 2 threads over 1 (time with 1 / time with 2): " + "; ".join(sp) + ".")
 

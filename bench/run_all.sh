@@ -41,5 +41,5 @@ done
 
 # 4. Tunnel length: merged scans seeing 10-80 m of one simulated tunnel, slide and fusion, 1 and 2
 # threads, one process per size, method and thread count (peak RSS per size); then the stage times
-# of one ~150k-point pair (the simulated tunnel's first pair, raw points), 1 and 2 threads.
+# of one ~150k-point pair (pair 002-003 of the simulated tunnel, raw points), 1 and 2 threads.
 bash bench/run_length.sh "$build" "$out/length"

@@ -3,7 +3,7 @@
 # Registration time against tunnel length, and the time per stage of one ~150k-point pair
 # (docs/benchmarks.md "Tunnel length" and "Time per stage"). Usage, from the repository root, after a
 # build with -DSLIDEMAP_BUILD_BENCH=ON:  bash bench/run_length.sh [BUILD_DIR] [OUT_DIR]
-# LENGTHS, REPEATS, THREADS override the defaults. Writes OUT_DIR/{length,stages}.jsonl, length.md,
+# LENGTHS, REPEATS, THREADS override the defaults; SKIP_LENGTH=1 runs the stage pair only. Writes OUT_DIR/{length,stages}.jsonl, length.md,
 # bench_length.png. About 15 minutes on 2 idle cores.
 set -euo pipefail
 build=${1:-build-bench}
@@ -16,6 +16,7 @@ bin="$build/slidemap-bench-length"
 log_load() { echo "{\"load\": \"$(cut -d' ' -f1-3 /proc/loadavg)\", \"utc\": \"$(date -u +%FT%TZ)\", \"what\": \"$1\"}"; }
 
 # Tunnel length: simulated once (data reused when already there).
+if [[ -z "${SKIP_LENGTH:-}" ]]; then
 if [[ ! -f "$out/data/length-${lengths##*,}/info.json" ]]; then
   "$bin" simulate --out "$out/data" --lengths "$lengths" --voxel 0.02 >"$out/simulate.jsonl"
 fi
@@ -28,17 +29,20 @@ for t in $threads; do
     done
   done
 done
+fi  # SKIP_LENGTH
 
-# Stage times: the simulated tunnel's first pair, raw points (~150k per scan).
+# Stage times: pair 002-003 of the simulated 8-scan up-and-back tunnel, raw points (~150k per scan).
+# (In pair 000-001, scan 001 has no axis: "length 1.48 diameters (need 1.5)"; with fewer scans the
+# turnaround comes earlier.)
 if [[ ! -f "$out/data/stage-pair/poses_kitti.txt" ]]; then
-  "$build/slidemap" simulate tunnel --raw --scans 2 --seed 1 --out "$out/data/stage-pair" >/dev/null
+  "$build/slidemap" simulate tunnel --raw --scans 8 --seed 1 --out "$out/data/stage-pair" >/dev/null 2>&1
 fi
 : >"$out/stages.jsonl"
-for t in $threads; do
-  for m in slide fusion; do
-    log_load "stages $m $t" >>"$out/stages.jsonl"
-    "$bin" run --pair "$out/data/stage-pair" --method "$m" --threads "$t" --repeats "$((repeats + 2))" | tee -a "$out/stages.jsonl" | cut -c1-160
-  done
+for m in slide fusion; do
+  # 1 and 2 threads alternate run by run inside one process (a load change hits both alike).
+  log_load "stages $m" >>"$out/stages.jsonl"
+  "$bin" run --pair "$out/data/stage-pair" --index 2 --method "$m" --threads "${threads// /,}" --repeats "${STAGE_REPEATS:-7}" \
+    | tee -a "$out/stages.jsonl" | cut -c1-160
 done
 log_load "end" >>"$out/stages.jsonl"
 /usr/bin/python3 bench/length_report.py "$out"
