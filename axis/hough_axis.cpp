@@ -34,37 +34,6 @@ double quantile(std::vector<double> v, double q) {
   return v[static_cast<std::size_t>(k)];
 }
 
-/// One wall from the positions (along the wall's normal direction u) of the points whose normals face
-/// it: a 1D Hough vote (histogram of positions, 3-bin smoothed) and the outermost local peak holding at
-/// least 30% of the largest, refined to the median of the points near it. The hull is the outer boundary
-/// of the free space: clutter with the same normal (a post's face, a board's top, the duct's underside)
-/// lies inside it, and a median over the whole group was pulled inwards by it.
-double wall_position(const std::vector<double>& x, double bin, bool outer_is_low) {
-  const double lo = quantile(x, 0.0), hi = quantile(x, 1.0);
-  const int nb = static_cast<int>(std::ceil((hi - lo) / bin)) + 1;
-  std::vector<double> h(static_cast<std::size_t>(nb), 0.0), hs(h.size(), 0.0);
-  for (double v : x) h[static_cast<std::size_t>(std::clamp(static_cast<int>((v - lo) / bin), 0, nb - 1))] += 1.0;
-  for (int b = 0; b < nb; ++b)
-    for (int d = -1; d <= 1; ++d)
-      if (b + d >= 0 && b + d < nb) hs[static_cast<std::size_t>(b)] += h[static_cast<std::size_t>(b + d)];
-  const double top = *std::max_element(hs.begin(), hs.end());
-  auto at = [&](int b) { return b >= 0 && b < nb ? hs[static_cast<std::size_t>(b)] : -1.0; };
-  int peak = -1;
-  for (int i = 0; i < nb && peak < 0; ++i) {
-    const int b = outer_is_low ? i : nb - 1 - i;
-    if (at(b) >= 0.3 * top && at(b) >= at(b - 1) && at(b) >= at(b + 1)) peak = b;
-  }
-  double c = lo + (peak + 0.5) * bin;
-  for (int it = 0; it < 3; ++it) {
-    std::vector<double> near;
-    for (double v : x)
-      if (std::abs(v - c) <= (it == 0 ? 2.0 : 1.5) * bin) near.push_back(v);
-    if (near.empty()) break;
-    c = quantile(near, 0.5);
-  }
-  return c;
-}
-
 /// What the in-plane normals of one station voted for.
 struct StationVote {
   enum class Kind { none, walled, round } kind = Kind::none;
@@ -83,7 +52,7 @@ struct StationVote {
 
 /// A station's votes from in-plane points and unit normals (inward, towards the origin).
 StationVote hough_vote(const std::vector<Eigen::Vector2d>& p, const std::vector<Eigen::Vector2d>& n, double r,
-                       double cell, double bin, std::size_t min_wall) {
+                       double cell, std::size_t min_wall) {
   StationVote out;
   if (p.size() < 20) return out;
   // Vote 1: normal angles modulo 180 deg, 36 bins of 5 deg (3-bin smoothed).
@@ -106,8 +75,8 @@ StationVote hough_vote(const std::vector<Eigen::Vector2d>& p, const std::vector<
   const double total = static_cast<double>(n.size());
   if (a2 >= 0 && (hs[a1] + hs[a2]) >= 0.5 * total && hs[a2] >= 0.1 * total) {
     // Walled section: for each dominant direction u, the two wall groups (normals along +u and -u), each
-    // placed by its own 1D vote. A group may be missing (the floor lost to grazing incidence far ahead,
-    // the ceiling above the scanner): the caller completes it from the tunnel's typical size.
+    // at the median position of its points. A group may be missing (the floor lost to grazing incidence
+    // far ahead, the ceiling above the scanner): the caller completes it from the tunnel's typical size.
     const double cos10 = std::cos(10.0 * M_PI / 180);
     for (int k = 0; k < 2; ++k) {
       const double ang = ((k == 0 ? a1 : a2) + 0.5) * M_PI / B;
@@ -128,8 +97,8 @@ StationVote hough_vote(const std::vector<Eigen::Vector2d>& p, const std::vector<
       d.u = u;
       d.n_lo = plus.size();
       d.n_hi = minus.size();
-      if (plus.size() >= min_wall) d.lo = wall_position(plus, bin, true);
-      if (minus.size() >= min_wall) d.hi = wall_position(minus, bin, false);
+      if (plus.size() >= min_wall) d.lo = quantile(plus, 0.5);
+      if (minus.size() >= min_wall) d.hi = quantile(minus, 0.5);
     }
     if (std::abs(out.dir[0].u.x() * out.dir[1].u.y() - out.dir[0].u.y() * out.dir[1].u.x()) < 0.3) return out;
     if (out.dir[0].lateral() == out.dir[1].lateral()) return out;
@@ -248,7 +217,7 @@ AxisResult detect_axis_hough(const PointCloud& cloud, const HoughAxisConfig& cfg
         const std::vector<Eigen::Vector3d> dirs = fibonacci_hemisphere(cfg.sphere_directions);
         const double sin_tol = std::sin(cfg.sphere_tolerance_deg * M_PI / 180.0);
         const BoxSearch search(working.points);
-        const double bin = std::max(voxel, r / 50.0);  // wall position votes: the inlier distance of slices
+        const double inlier = std::max(voxel, r / 50.0);  // as in slices
         for (int it = 0; it < cfg.iterations; ++it) {
           // One station past each end along the end tangents, so the curve can grow to the data's ends
           // (stations past the data get no vote and are trimmed below).
@@ -304,7 +273,7 @@ AxisResult detect_axis_hough(const PointCloud& cloud, const HoughAxisConfig& cfg
               p2.push_back(pp);
               n2.push_back(v);
             }
-            vote[k] = hough_vote(p2, n2, r, std::max(voxel, r / 25.0), bin, 10);
+            vote[k] = hough_vote(p2, n2, r, std::max(voxel, r / 25.0), 10);
           });
           std::optional<double> typical[2];
           typical_spacing(vote, typical);
@@ -326,13 +295,13 @@ AxisResult detect_axis_hough(const PointCloud& cloud, const HoughAxisConfig& cfg
           const std::vector<double> t_out(t.begin() + first, t.begin() + last + 1);
           Eigen::MatrixXd sm = local_quadratic_smooth(t, Y, weight, r, t_out);
           // A centre voted for by clutter (a wall pair that passed the size test, a stray round peak) lies
-          // off the smoothed curve: drop centres more than 3 robust sigmas (and more than the wall-vote bin)
-          // off it and smooth again.
+          // off the smoothed curve: drop centres more than 3 robust sigmas (and more than 2 inlier
+          // distances) off it and smooth again.
           std::vector<double> res;
           for (int k = first; k <= last; ++k)
             if (weight[k] > 0 && sm.row(k - first).allFinite()) res.push_back((Y.row(k) - sm.row(k - first)).norm());
           if (res.size() >= 3) {
-            const double cut = std::max(3.0 * 1.4826 * quantile(res, 0.5), 2.0 * bin);
+            const double cut = std::max(3.0 * 1.4826 * quantile(res, 0.5), 2.0 * inlier);
             bool dropped = false;
             for (int k = first; k <= last; ++k)
               if (weight[k] > 0 && sm.row(k - first).allFinite() && (Y.row(k) - sm.row(k - first)).norm() > cut)

@@ -4,9 +4,9 @@
 /// Gaussian sphere (the normals of a tube lie on the great circle whose pole is the axis), by a Hough
 /// vote over directions in a window along the current estimate; then each slice's centre by a Hough
 /// vote on the in-plane normals: dominant normal directions (walls, floor, ceiling) give the centre as
-/// the midpoint of opposite walls, each placed by a 1D vote over the positions of the points facing it
-/// (a wall that is missing or off the typical spacing is completed from that spacing); a round bore (no
-/// dominant direction) gives it where most normal lines meet. Centres off the smoothed curve are dropped.
+/// the midpoint of opposite walls (the median position of the points facing each; a wall that is missing
+/// or off the typical spacing is completed from that spacing); a round bore (no dominant direction)
+/// gives it where most normal lines meet. Centres off the smoothed curve are dropped.
 #include <optional>
 
 #include "axis/assess.hpp"
