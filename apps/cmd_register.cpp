@@ -126,11 +126,21 @@ Command add_register_command(CLI::App& root) {
               out["slide"] = slide;
               out["axes"] = {{"base", axis_json(r.base_axis)}, {"new", axis_json(r.new_axis)}};
             }
-            if (method == PairMethod::Fusion || method == PairMethod::FusionNdt)
+            if (method == PairMethod::Fusion || method == PairMethod::FusionNdt) {
+              json trials = json::array();
+              for (const FusionTrial& t : r.trials)
+                trials.push_back({{"quality_init", t.quality_init},
+                                  {"quality", t.quality},
+                                  {"converged", t.converged},
+                                  {"moved_m", (t.T_refined.translation() - t.T_init.translation()).norm()},
+                                  {"failure", t.failure},
+                                  {"time_ms", t.time_ms}});
               out["verification"] = {{"quality", r.verification_quality},
                                      {"hypotheses_tried", r.hypotheses_tried},
                                      {"hypothesis_chosen", r.hypothesis_chosen},
-                                     {"prior_chosen", r.prior_chosen}};
+                                     {"prior_chosen", r.prior_chosen},
+                                     {"trials", trials}};
+            }
             if (r.refine) {
               const auto& f = *r.refine;
               out["refine"] = {{"iterations", f.iterations}, {"rmse_m", f.rmse_m},        {"converged", f.converged},

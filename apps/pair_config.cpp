@@ -123,6 +123,8 @@ const std::map<std::string, Entry>& entries() {
       SM_BOOL("slide.compare.prealign_roll", fusion.slide.compare.prealign_roll),
       SM_NUM("slide.reference_radius_m", fusion.slide.reference_radius_m),
       SM_BOOL("slide.try_reversed_axis", fusion.slide.try_reversed_axis),
+      SM_INT("slide.compare.candidates", fusion.slide.compare.candidates, 1, 1000),
+      SM_INT("slide.max_hypotheses", fusion.slide.max_hypotheses, 0, 1000),
       SM_ENUM("icp.method", fusion.icp.method, kIcpMethod),
       SM_INT("icp.max_iterations", fusion.icp.max_iterations, 1, 100000),
       SM_NUM("icp.max_correspondence_distance_m", fusion.icp.max_correspondence_distance_m),
@@ -140,6 +142,7 @@ const std::map<std::string, Entry>& entries() {
       SM_NUM("fusion.overlap_sigma", fusion.overlap_sigma),
       SM_NUM("fusion.refine_voxel_m", fusion.refine_voxel_m),
       SM_NUM("fusion.max_correction_m", fusion.max_correction_m),
+      SM_INT("fusion.refine_hypotheses", fusion.refine_hypotheses, 0, 1000),
       SM_NUM("degeneracy.weak_ratio", fusion.degeneracy.weak_ratio),
   };
   return table;

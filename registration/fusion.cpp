@@ -54,31 +54,32 @@ Bounds percentile_range_x(const std::vector<Eigen::Vector3d>& pts, double margin
 /// 1 - mean(min(r^2, c^2)) / c^2, in [0, 1]; a point without a base point within 3c costs c^2.
 /// Sliding along a tunnel keeps points on the walls (small point-to-point distances are no evidence),
 /// but the wall texture then misses by its amplitude, which full-resolution planes see.
+/// Squared point-to-plane residual of `p` against the local plane of `cloud` (PCA of its 10 nearest
+/// points), capped at c^2; c^2 when no point of `cloud` lies within 3c.
+double plane_residual2(const KnnIndex& index, const PointCloud& cloud, const Eigen::Vector3d& p, double c) {
+  const auto nn = index.knn(p, 10);
+  if (nn.size() < 5 || nn.front().squared_distance_m2 > 9.0 * c * c) return c * c;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& n : nn) mean += cloud.points[n.index].cast<double>();
+  mean /= double(nn.size());
+  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+  for (const auto& n : nn) {
+    const Eigen::Vector3d d = cloud.points[n.index].cast<double>() - mean;
+    C += d * d.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
+  const double r = es.eigenvectors().col(0).dot(p - mean);
+  return std::min(r * r, c * c);
+}
+
 double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
                          const Eigen::Isometry3d& T, double c) {
   if (sample.empty()) return 0.0;
   double cost = 0.0;
-  for (const auto& pf : sample) {
-    const Eigen::Vector3d p = T * pf.cast<double>();
-    const auto nn = index.knn(p, 10);
-    double r2 = c * c;
-    if (nn.size() >= 5 && nn.front().squared_distance_m2 <= 9.0 * c * c) {
-      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-      for (const auto& n : nn) mean += base.points[n.index].cast<double>();
-      mean /= double(nn.size());
-      Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
-      for (const auto& n : nn) {
-        const Eigen::Vector3d d = base.points[n.index].cast<double>() - mean;
-        C += d * d.transpose();
-      }
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
-      const double r = es.eigenvectors().col(0).dot(p - mean);
-      r2 = std::min(r * r, c * c);
-    }
-    cost += r2;
-  }
+  for (const auto& pf : sample) cost += plane_residual2(index, base, T * pf.cast<double>(), c);
   return 1.0 - cost / (c * c * double(sample.size()));
 }
+
 
 /// RMSE of nearest-neighbour distances below `max_d`, and the share of points that had one.
 std::pair<double, double> overlap_fit(const KnnIndex& index, const PointCloud& cloud_new, const Eigen::Isometry3d& T,
@@ -156,6 +157,8 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   for (std::size_t i = 0; i < cloud_new.size(); i += stride) sample.push_back(cloud_new.points[i]);
   // Residual scale from the data: three point spacings (the noise and sampling floor), within [1 cm, voxel].
   const double plane_c = std::clamp(3.0 * spacing, 0.01, std::max(0.01, voxel));
+  // The verification score of an alignment: the new scan's point-to-plane fit to the base.
+  auto verify = [&](const Eigen::Isometry3d& T) { return plane_fit_quality(base_full_index, base, sample, T, plane_c); };
 
   struct Trial {
     Eigen::Isometry3d T_init;
@@ -163,10 +166,11 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     std::size_t overlap_base = 0, overlap_new = 0;
     double rmse_init = 0, share_init = 0, rmse = 0, share = 0, quality = -1, quality_init = -1;
     std::string failure;
+    double time_ms = 0.0;
   };
   // Lines 9-24 for one hypothesis: both clouds in the frame whose x axis is the base's mean axis
   // direction, each cut to the other's bounds, then the refinement on that overlap only.
-  auto run = [&](const Eigen::Isometry3d& T_init) {
+  auto run_trial = [&](const Eigen::Isometry3d& T_init) {
     Trial t;
     t.T_init = T_init;
     std::vector<Eigen::Vector3d> xn;
@@ -210,8 +214,15 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     // hypothesis. A slid alignment keeps its share of overlap in a tunnel, but not the texture: rmse.
     std::tie(t.rmse_init, t.share_init) = overlap_fit(base_index, new_ds, T_init, fit_d);
     std::tie(t.rmse, t.share) = overlap_fit(base_index, new_ds, t.refine.T_base_new, fit_d);
-    t.quality = plane_fit_quality(base_full_index, base, sample, t.refine.T_base_new, plane_c);
-    t.quality_init = plane_fit_quality(base_full_index, base, sample, T_init, plane_c);
+    t.quality = verify(t.refine.T_base_new);
+    t.quality_init = verify(T_init);
+    return t;
+  };
+
+  auto run = [&](const Eigen::Isometry3d& T_init) {
+    const auto t_trial = std::chrono::steady_clock::now();
+    Trial t = run_trial(T_init);
+    t.time_ms = ms_since(t_trial);
     return t;
   };
 
@@ -220,7 +231,17 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   std::vector<Trial> trials;
   for (const auto& T : priors) trials.push_back(run(T));
   const std::size_t n_priors = trials.size();
-  for (const auto& h : result.slide.hypotheses) trials.push_back(run(h.T_base_new));
+  // The slide hypotheses in order of their fit before refinement (the same verification score), and
+  // only the best `refine_hypotheses` refined: the true offset is rarely the curve's best minimum in a
+  // featureless tube, but its seed already fits the texture better than the slid ones.
+  std::vector<std::pair<double, std::size_t>> order;
+  for (std::size_t k = 0; k < result.slide.hypotheses.size(); ++k)
+    order.emplace_back(-verify(result.slide.hypotheses[k].T_base_new), k);
+  std::stable_sort(order.begin(), order.end());
+  if (config.refine_hypotheses > 0 && order.size() > static_cast<std::size_t>(config.refine_hypotheses))
+    order.resize(static_cast<std::size_t>(config.refine_hypotheses));
+  for (const auto& [neg_q, k] : order) trials.push_back(run(result.slide.hypotheses[k].T_base_new));
+  result.hypotheses_screened = result.slide.hypotheses.size();
   if (trials.size() == n_priors) trials.push_back(run(result.T_base_new_slide));
   std::size_t best = 0;
   // A later hypothesis must verify clearly better (by 0.02): trials that reach the same alignment keep
@@ -230,16 +251,14 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   result.hypotheses_tried = trials.size();
   for (const Trial& tr : trials)
     result.trials.push_back({tr.T_init, tr.refine.T_base_new, tr.share_init, tr.rmse_init, tr.share, tr.rmse,
-                             tr.quality_init, tr.quality, tr.refine.converged, tr.failure});
+                             tr.quality_init, tr.quality, tr.refine.converged, tr.failure, tr.time_ms});
   result.hypothesis_chosen = best;
   result.prior_chosen = best < n_priors;
   Trial& t = trials[best];
-  if (best != n_priors) {
-    // Another hypothesis than the slide curve's best won: it becomes the seed the refinement is judged
-    // against.
-    result.T_base_new_slide = t.T_init;
-    result.T_base_new = t.T_init;
-  }
+  // The kept trial's seed (the slide curve's best, another hypothesis or a prior) is what the
+  // refinement is judged against.
+  result.T_base_new_slide = t.T_init;
+  result.T_base_new = t.T_init;
   result.overlap_base_points = t.overlap_base;
   result.overlap_new_points = t.overlap_new;
   if (!t.failure.empty()) {

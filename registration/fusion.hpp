@@ -46,6 +46,10 @@ struct FusionConfig {
   /// A refinement that moves the estimate farther than this (m; 0 = 2 x tunnel radius) is kept only if
   /// it verifies clearly better (by 0.05) than its seed.
   double max_correction_m = 0.0;
+  /// Slide hypotheses refined, the best by their fit before refinement (0 = all). Priors are always
+  /// refined. On the simulated tunnel the true offset's seed ranks first or second by that fit on every
+  /// registrable pair, and a wrong hypothesis costs a full refinement (it runs to the iteration cap).
+  int refine_hypotheses = 3;
   DegeneracyConfig degeneracy;
 };
 
@@ -56,6 +60,7 @@ struct FusionTrial {
   double quality_init = -1, quality = -1;  ///< point-to-plane verification score in [0, 1], before/after
   bool converged = false;
   std::string failure;
+  double time_ms = 0.0;  ///< overlap, refinement and verification of this hypothesis
 };
 
 struct FusionResult {
@@ -71,6 +76,7 @@ struct FusionResult {
   Eigen::Vector3d base_axis_direction = Eigen::Vector3d::UnitX();
   std::size_t overlap_base_points = 0, overlap_new_points = 0;
   std::size_t hypotheses_tried = 0;   ///< slide hypotheses and priors refined and verified
+  std::size_t hypotheses_screened = 0;  ///< slide hypotheses scored before refinement (tried <= screened + priors)
   std::size_t hypothesis_chosen = 0;  ///< index into `trials` of the one kept
   bool prior_chosen = false;          ///< the kept hypothesis is one of the priors
   std::vector<FusionTrial> trials;

@@ -75,6 +75,7 @@ PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, Pa
     r.hypotheses_tried = f.hypotheses_tried;
     r.hypothesis_chosen = f.hypothesis_chosen;
     r.prior_chosen = f.prior_chosen;
+    r.trials = f.trials;
     if (f.refine.iterations > 0) {
       r.refine = f.refine;
       r.degeneracy = f.degeneracy;

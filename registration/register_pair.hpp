@@ -44,6 +44,7 @@ struct PairResult {
   std::size_t hypotheses_tried = 0;    ///< fusion: slide hypotheses refined and verified
   std::size_t hypothesis_chosen = 0;
   bool prior_chosen = false;           ///< fusion: the initial guess verified better than every slide hypothesis
+  std::vector<FusionTrial> trials;     ///< fusion: every hypothesis tried (priors first), as verified
   double axis_ms = 0.0, total_ms = 0.0;
 };
 

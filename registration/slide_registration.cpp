@@ -127,8 +127,8 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   if (config.try_reversed_axis && other_match.found)
     for (const auto& c : other_match.candidates) all.push_back({&c, other_set, !result.new_axis_reversed});
   std::stable_sort(all.begin(), all.end(), [](const Tagged& a, const Tagged& b) { return a.c->selection < b.c->selection; });
-  if (all.size() > static_cast<std::size_t>(std::max(1, config.compare.candidates)))
-    all.resize(static_cast<std::size_t>(std::max(1, config.compare.candidates)));
+  if (config.max_hypotheses > 0 && all.size() > static_cast<std::size_t>(config.max_hypotheses))
+    all.resize(static_cast<std::size_t>(config.max_hypotheses));
   for (const Tagged& t : all) {
     std::size_t used = 0;
     try {

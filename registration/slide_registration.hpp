@@ -28,6 +28,11 @@ struct SlideRegistrationConfig {
   double reference_radius_m = 0.0;
   /// Also try the new scan's axis reversed (the robot may face the other way) and keep the better.
   bool try_reversed_axis = true;
+  /// Hypotheses kept over both orientations, best selection first (0 = every candidate of both:
+  /// 2 x compare.candidates). The true offset is often not the best minimum of either orientation's
+  /// curve in a featureless tube (the simulated tunnel's pair 6-7: third of four), so the refinement
+  /// verifies them all rather than the best four of the eight.
+  int max_hypotheses = 0;
 };
 
 /// A transform hypothesis from one local minimum of the d curve (either axis orientation).
@@ -43,7 +48,7 @@ struct SlideRegistrationResult {
   SlideStatus status = SlideStatus::no_axis;
   std::string message;
   SlideMatch match;
-  /// Up to compare.candidates hypotheses, best first; hypotheses[0].T_base_new == T_base_new.
+  /// Up to max_hypotheses hypotheses, best first; hypotheses[0].T_base_new == T_base_new.
   std::vector<SlideHypothesis> hypotheses;
   bool new_axis_reversed = false;
   std::size_t matched_pairs = 0;   ///< reference point pairs in the SVD (two per matched image)
