@@ -72,26 +72,33 @@ def length_section(rows, out, d):
     for r in rows:
         groups.setdefault((r["method"], r["threads"]), []).append(r)
     out.append(f"Runs: {load_range(rows)}; medians of {rows[0]['repeats']} runs; stage columns in ms.\n")
-    out.append("| method | threads | nominal length (m) | tunnel seen (m) | points per scan | images | total (ms) | axis | slide images | of which partition | compare | transform | refine | point error (m) | status | peak RSS (MB) | load |")
-    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|")
+    out.append("| method | threads | nominal length (m) | tunnel seen (m) | points per scan | images | total (ms) | CPU (ms) | axis | slide images | of which partition | compare | transform | refine | point error (m) | status | peak RSS (MB) | load |")
+    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|")
     fits = []
     for (m, th), v in sorted(groups.items()):
         v.sort(key=seen)
         for r in v:
             ms = r["ms"]
             pts = f"{r['points_base']:,} / {r['points_new']:,}"
-            out.append(f"| {m} | {th} | {r['info'].get('length_m', r['info'].get('max_range_m', 0)):g} | {seen(r):.1f} | {pts} | {r['images']} | {ms['total']:.0f} | "
+            out.append(f"| {m} | {th} | {r['info'].get('length_m', r['info'].get('max_range_m', 0)):g} | {seen(r):.1f} | {pts} | {r['images']} | {ms['total']:.0f} | {ms.get('cpu', float('nan')):.0f} | "
                        + " | ".join(f"{ms.get(s, 0):.0f}" for s in MAIN)
                        + f" | {r['error_m']:.3f} | {r['status']} | {r['peak_rss_mb']:.0f} | {r['load']} |")
         if len(v) >= 2:
             xs = [seen(r) for r in v]
             parts = [f"total L^{slope(xs, [r['ms']['total'] for r in v]):.2f}"]
+            if all("cpu" in r["ms"] for r in v):
+                parts.append(f"CPU time L^{slope(xs, [r['ms']['cpu'] for r in v]):.2f}")
             for s in MAIN:
                 ys = [r["ms"].get(s, 0) for r in v]
                 if min(ys) > 1:
                     parts.append(f"{s} L^{slope(xs, ys):.2f}")
             pts = [0.5 * (r["points_base"] + r["points_new"]) for r in v]
             parts.append(f"points L^{slope(xs, pts):.2f}")
+            parts.append(f"total against points N^{slope(pts, [r['ms']['total'] for r in v]):.2f}")
+            if len(v) >= 3:
+                cpu = (f"CPU time L^{slope(xs[1:], [r['ms']['cpu'] for r in v[1:]]):.2f}, " if all("cpu" in r["ms"] for r in v) else "")
+                parts.append(f"without the shortest size: total L^{slope(xs[1:], [r['ms']['total'] for r in v[1:]]):.2f}, {cpu}"
+                             f"points L^{slope(xs[1:], pts[1:]):.2f}")
             fits.append(f"- {m}, {th} thread{'s' if th > 1 else ''}: " + ", ".join(parts))
     out.append("\nLog-log fits against the tunnel seen, L (least squares over the sizes above):\n")
     out += fits
@@ -113,9 +120,20 @@ def length_section(rows, out, d):
                 if max(ys) > 1:
                     axes[1].plot(xs, ys, "o-", label=s)
             axes[1].set_title(f"fusion per stage, {th} thread(s)")
+        xs_all = sorted({seen(r) for r in rows})
         for ax in axes:
             ax.set_xscale("log")
             ax.set_yscale("log")
+            # Guides through the first point of the top curve: time proportional to L and to L^2.
+            lines = ax.get_lines()
+            if lines and xs_all:
+                y0 = max(l.get_ydata()[0] for l in lines)
+                x0 = xs_all[0]
+                ax.plot(xs_all, [y0 * (x / x0) for x in xs_all], "k:", lw=1, label="~ L")
+                ax.plot(xs_all, [y0 * (x / x0) ** 2 for x in xs_all], "k--", lw=1, label="~ L^2")
+            ax.set_xticks(xs_all)
+            ax.set_xticklabels([f"{x:.0f}" for x in xs_all])
+            ax.minorticks_off()
             ax.set_xlabel("tunnel seen by the base scan (m)")
             ax.set_ylabel("time (ms)")
             ax.grid(True, which="both", alpha=0.3)
@@ -157,6 +175,10 @@ def stage_section(rows, out):
 
 def main(d):
     out = []
+    p = os.path.join(d, "provenance.json")
+    if os.path.exists(p):
+        pv = json.load(open(p))
+        out.append(f"Measured at commit `{pv['commit']}`" + (f" (uncommitted: {pv['uncommitted'].strip()})" if pv["uncommitted"].strip() else "") + ".\n")
     length_section(load(os.path.join(d, "length.jsonl")), out, d)
     stage_section(load(os.path.join(d, "stages.jsonl")), out)
     with open(os.path.join(d, "length.md"), "w") as f:

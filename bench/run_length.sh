@@ -14,6 +14,9 @@ threads=${THREADS:-1 2}
 mkdir -p "$out"
 bin="$build/slidemap-bench-length"
 log_load() { echo "{\"load\": \"$(cut -d' ' -f1-3 /proc/loadavg)\", \"utc\": \"$(date -u +%FT%TZ)\", \"what\": \"$1\"}"; }
+# What was measured: the commit, and any uncommitted change in the code the bench links.
+dirty=$(git status --short geometry axis registration simulation bench 2>/dev/null | tr '\n' ' ' | sed 's/"/ /g')
+echo "{\"commit\": \"$(git rev-parse --short HEAD 2>/dev/null)\", \"uncommitted\": \"$dirty\"}" >"$out/provenance.json"
 
 # Tunnel length: simulated once (data reused when already there).
 if [[ -z "${SKIP_LENGTH:-}" ]]; then
