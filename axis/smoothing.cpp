@@ -130,7 +130,11 @@ PSplineFit fit_pspline(const std::vector<double>& t, const Eigen::MatrixXd& valu
     const Eigen::MatrixXd BtWY = B.transpose() * w.asDiagonal() * values;
     // Scale lambda by the ratio of traces so that its value means the same for any data density.
     const double scale = BtWB.trace() / std::max(P.trace(), 1e-12);
-    const double n_used = static_cast<double>((w.array() > 0).count());
+    // The effective number of samples (Kish: (sum w)^2 / sum w^2), not their count: a centre with 4% of
+    // the weight is not a whole sample, and counting it as one let GCV pick an interpolating spline
+    // through such centres (hall scan 22 of `slidemap simulate hall`: 14 centres, 12 degrees of
+    // freedom, 5 m off in a gap next to a centre of weight 0.04).
+    const double n_used = w.sum() * w.sum() / std::max(w.squaredNorm(), 1e-300);
     std::vector<double> grid;
     if (config.lambda)
       grid.push_back(*config.lambda);

@@ -620,8 +620,9 @@ TEST_P(Detector, SimulatedJunctionScansFollowTheMainTunnel) {
     std::printf("JUNCTION %s scan %zu max_near %.3f into_side %.2f side %zu/%zu main %zu/%zu L %.1f\n",
                 method_name(GetParam()), js.index, max_near, into_side, side_marked, side, main_marked, main,
                 r.axis.length());
-    // spline's first point, beside the sensor where the ceiling is not seen, is 36-37 cm low on scans 6
-    // and 8 (so before the intersection work too; docs/axis.md, "Known shortfalls"): held to 40 cm.
+    // spline is 32-33 cm off near the junction on scans 7 and 8 (36-37 cm before session 3, at its first
+    // point beside the sensor, where the ceiling is not seen; docs/axis.md, "Known shortfalls"): held to
+    // 40 cm.
     EXPECT_LE(max_near, GetParam() == AxisMethod::spline ? 0.40 : 0.30) << "scan " << js.index;
     EXPECT_LE(into_side, 1.0) << "scan " << js.index;
     if (side >= 500) {  // the scan sees into the side passage: its points are marked, the main's are not
