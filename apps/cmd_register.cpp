@@ -108,11 +108,18 @@ Command add_register_command(CLI::App& root) {
               times["images"] = s.images_ms;
               times["compare"] = s.compare_ms;
               times["extract"] = s.extract_ms;
+              times["verify"] = s.verify_ms;
               json thetas = json::array();
-              for (const auto& g : s.match.groups) thetas.push_back(g.theta_rad);
+              if (!s.hypotheses.empty())
+                for (double t : s.hypotheses.front().theta_rad) thetas.push_back(t);
               json slide = {{"status", status_name(s.status)},
-                            {"d_m", s.match.d_m},
+                            {"d_m", s.d_m},
                             {"theta_rad", thetas},
+                            {"curve_best_d_m", s.match.d_m},
+                            {"verified", !s.hypothesis_fit.empty()},
+                            {"hypothesis_chosen", s.hypothesis_chosen},
+                            {"hypothesis_fit", s.hypothesis_fit},
+                            {"verification_quality", s.verification_quality >= 0 ? json(s.verification_quality) : json(nullptr)},
                             {"prealign_roll_rad", s.match.prealign_roll_rad},
                             {"score", s.match.score},
                             {"second_score", std::isfinite(s.match.second_score) ? json(s.match.second_score) : json(nullptr)},
@@ -182,7 +189,7 @@ Command add_register_command(CLI::App& root) {
                 std::cout << "  " << r.T_base_new(i, 0) << " " << r.T_base_new(i, 1) << " " << r.T_base_new(i, 2) << " "
                           << r.T_base_new(i, 3) << "\n";
               if (r.slide)
-                std::cout << "slide:  d = " << r.slide->match.d_m << " m, confidence " << r.slide->match.confidence << "\n";
+                std::cout << "slide:  d = " << r.slide->d_m << " m, confidence " << r.slide->match.confidence << "\n";
               if (r.refine)
                 std::cout << "refine: " << r.refine->iterations << " iterations, rmse " << r.refine->rmse_m << " m, "
                           << (r.refine->converged ? "converged" : "not converged") << "\n";

@@ -6,6 +6,7 @@ add_library(slidemap_registration
   slide_compare.cpp
   slide_registration.cpp
   ndt.cpp
+  verification.cpp
   fusion.cpp
   register_pair.cpp
 )

@@ -14,6 +14,7 @@
 #include <Eigen/Eigenvalues>
 #include "geometry/transform.hpp"
 #include "geometry/voxel_grid.hpp"
+#include "registration/verification.hpp"
 
 namespace slidemap {
 namespace {
@@ -49,38 +50,6 @@ Bounds percentile_range_x(const std::vector<Eigen::Vector3d>& pts, double margin
   return {Eigen::Vector3d(lo - margin, -inf, -inf), Eigen::Vector3d(hi + margin, inf, inf)};
 }
 
-/// Verification score of an alignment at full resolution: for a fixed subset of the new points, the
-/// point-to-plane residual r against the base's local plane (PCA of the k nearest base points), scored
-/// 1 - mean(min(r^2, c^2)) / c^2, in [0, 1]; a point without a base point within 3c costs c^2.
-/// Sliding along a tunnel keeps points on the walls (small point-to-point distances are no evidence),
-/// but the wall texture then misses by its amplitude, which full-resolution planes see.
-/// Squared point-to-plane residual of `p` against the local plane of `cloud` (PCA of its 10 nearest
-/// points), capped at c^2; c^2 when no point of `cloud` lies within 3c.
-double plane_residual2(const KnnIndex& index, const PointCloud& cloud, const Eigen::Vector3d& p, double c) {
-  const auto nn = index.knn(p, 10);
-  if (nn.size() < 5 || nn.front().squared_distance_m2 > 9.0 * c * c) return c * c;
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const auto& n : nn) mean += cloud.points[n.index].cast<double>();
-  mean /= double(nn.size());
-  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
-  for (const auto& n : nn) {
-    const Eigen::Vector3d d = cloud.points[n.index].cast<double>() - mean;
-    C += d * d.transpose();
-  }
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
-  const double r = es.eigenvectors().col(0).dot(p - mean);
-  return std::min(r * r, c * c);
-}
-
-double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
-                         const Eigen::Isometry3d& T, double c) {
-  if (sample.empty()) return 0.0;
-  double cost = 0.0;
-  for (const auto& pf : sample) cost += plane_residual2(index, base, T * pf.cast<double>(), c);
-  return 1.0 - cost / (c * c * double(sample.size()));
-}
-
-
 /// RMSE of nearest-neighbour distances below `max_d`, and the share of points that had one.
 std::pair<double, double> overlap_fit(const KnnIndex& index, const PointCloud& cloud_new, const Eigen::Isometry3d& T,
                                       double max_d) {
@@ -113,7 +82,10 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   if (config.refine_voxel_m < 0 || config.max_correction_m < 0) throw Error("fusion config", "sizes must be >= 0");
   FusionResult result;
   // Algorithm 6, line 8: the global answer.
-  result.slide = register_slide(base, base_axis, cloud_new, new_axis, config.slide);
+  // The slide hypotheses are verified here after refinement, not by the slide registration itself.
+  SlideRegistrationConfig slide_config = config.slide;
+  slide_config.verify = false;
+  result.slide = register_slide(base, base_axis, cloud_new, new_axis, slide_config);
   result.T_base_new_slide = result.slide.T_base_new;
   result.T_base_new = result.slide.T_base_new;
   if (!result.slide.registered()) {
@@ -129,7 +101,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
 
   // Downsample for the refinement (scale from the data).
   const double spacing = std::max(base_axis.point_spacing_m, 0.0);
-  const double voxel = config.refine_voxel_m > 0 ? config.refine_voxel_m : std::max(2.0 * spacing, radius / 15.0);
+  const double voxel = config.refine_voxel_m > 0 ? config.refine_voxel_m : refinement_voxel(spacing, radius);
   const PointCloud base_ds = voxel_downsample(base, {voxel, VoxelMode::Centroid});
   const PointCloud new_ds = voxel_downsample(cloud_new, {voxel, VoxelMode::Centroid});
 
@@ -152,11 +124,8 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   const double fit_d = std::max(3.0 * voxel, 0.1 * radius);
   // Verification at full resolution, on a fixed subset of about 4000 new points.
   const KnnIndex base_full_index(base.points);
-  std::vector<Eigen::Vector3f> sample;
-  const std::size_t stride = std::max<std::size_t>(1, cloud_new.size() / 4000);
-  for (std::size_t i = 0; i < cloud_new.size(); i += stride) sample.push_back(cloud_new.points[i]);
-  // Residual scale from the data: three point spacings (the noise and sampling floor), within [1 cm, voxel].
-  const double plane_c = std::clamp(3.0 * spacing, 0.01, std::max(0.01, voxel));
+  const std::vector<Eigen::Vector3f> sample = verification_sample(cloud_new);
+  const double plane_c = verification_scale(spacing, voxel);
   // The verification score of an alignment: the new scan's point-to-plane fit to the base.
   auto verify = [&](const Eigen::Isometry3d& T) { return plane_fit_quality(base_full_index, base, sample, T, plane_c); };
 

@@ -1,6 +1,9 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "registration/slide_registration.hpp"
 
+#include "geometry/knn_search.hpp"
+#include "registration/verification.hpp"
+
 #include <chrono>
 #include <cmath>
 
@@ -129,6 +132,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   std::stable_sort(all.begin(), all.end(), [](const Tagged& a, const Tagged& b) { return a.c->selection < b.c->selection; });
   if (config.max_hypotheses > 0 && all.size() > static_cast<std::size_t>(config.max_hypotheses))
     all.resize(static_cast<std::size_t>(config.max_hypotheses));
+  std::vector<const SlideImageSet*> hypothesis_sets;  // the new image set each hypothesis came from
   for (const Tagged& t : all) {
     std::size_t used = 0;
     try {
@@ -137,7 +141,9 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
       h.d_m = t.c->d_m;
       h.selection = t.c->selection;
       h.new_axis_reversed = t.reversed;
+      for (const auto& g : t.c->groups) h.theta_rad.push_back(g.theta_rad);
       result.hypotheses.push_back(h);
+      hypothesis_sets.push_back(t.set);
       if (result.hypotheses.size() == 1) result.matched_pairs = used;
     } catch (const Error&) {
       // a candidate with too few matched images is no hypothesis
@@ -149,8 +155,30 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     result.total_ms = ms_since(t0);
     return result;
   }
-  result.T_base_new = result.hypotheses.front().T_base_new;
   result.extract_ms = ms_since(t_extract);
+  if (config.verify && result.hypotheses.size() > 1) {
+    // Every hypothesis scored by the same full-resolution fit; a later one must fit clearly better
+    // (by 0.02) to displace the curve's order.
+    const auto t_verify = std::chrono::steady_clock::now();
+    const KnnIndex index(base.points);
+    const std::vector<Eigen::Vector3f> sample = verification_sample(cloud_new);
+    const double radius = base_axis.tunnel_radius_m > 0 ? base_axis.tunnel_radius_m : result.max_radius_m / 2.5;
+    const double c = verification_scale(base_axis.point_spacing_m, refinement_voxel(base_axis.point_spacing_m, radius));
+    std::size_t best_k = 0;
+    for (std::size_t k = 0; k < result.hypotheses.size(); ++k) {
+      result.hypothesis_fit.push_back(plane_fit_quality(index, base, sample, result.hypotheses[k].T_base_new, c));
+      if (result.hypothesis_fit[k] > result.hypothesis_fit[best_k] + 0.02) best_k = k;
+    }
+    result.hypothesis_chosen = static_cast<int>(best_k);
+    result.verification_quality = result.hypothesis_fit[best_k];
+    std::rotate(result.hypotheses.begin(), result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k),
+                result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k) + 1);
+    result.new_axis_reversed = result.hypotheses.front().new_axis_reversed;
+    result.new_axis_used = hypothesis_sets[best_k]->axis;
+    result.verify_ms = ms_since(t_verify);
+  }
+  result.T_base_new = result.hypotheses.front().T_base_new;
+  result.d_m = result.hypotheses.front().d_m;
   result.status = best.ambiguous ? SlideStatus::ambiguous : SlideStatus::ok;
   if (best.ambiguous)
     result.message = "the d score curve is flat or periodic (confidence " + std::to_string(best.confidence) +

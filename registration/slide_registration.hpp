@@ -33,6 +33,10 @@ struct SlideRegistrationConfig {
   /// curve in a featureless tube (the simulated tunnel's pair 6-7: third of four), so the refinement
   /// verifies them all rather than the best four of the eight.
   int max_hypotheses = 0;
+  /// Choose among the hypotheses by the new scan's point-to-plane fit to the base at full resolution
+  /// (verification.hpp) rather than by the d curve alone; the curve's own choice stays in `match`.
+  /// Off reproduces the thesis's Algorithm 2 (the ablation); Fusion verifies after refinement instead.
+  bool verify = true;
 };
 
 /// A transform hypothesis from one local minimum of the d curve (either axis orientation).
@@ -41,6 +45,7 @@ struct SlideHypothesis {
   double d_m = 0.0;
   double selection = 0.0;  ///< the curve's value there (with the overlap penalty): lower is better
   bool new_axis_reversed = false;
+  std::vector<double> theta_rad;  ///< roll per theta group of the candidate
 };
 
 struct SlideRegistrationResult {
@@ -52,9 +57,15 @@ struct SlideRegistrationResult {
   std::vector<SlideHypothesis> hypotheses;
   bool new_axis_reversed = false;
   std::size_t matched_pairs = 0;   ///< reference point pairs in the SVD (two per matched image)
+  /// With verify: the fit of every hypothesis (same order as `hypotheses` before the chosen one was
+  /// moved to the front), the index chosen, and the fit of the answer; -1 when not verified.
+  std::vector<double> hypothesis_fit;
+  int hypothesis_chosen = 0;
+  double verification_quality = -1.0;
+  double d_m = 0.0;                ///< d of the answer (the chosen hypothesis; match.d_m is the curve's best)
   double max_radius_m = 0.0;       ///< radius binned in both image sets
   NaturalAxis base_axis_used, new_axis_used;  ///< the axes the images were cut along (extended, oriented)
-  double images_ms = 0.0, compare_ms = 0.0, extract_ms = 0.0, total_ms = 0.0;
+  double images_ms = 0.0, compare_ms = 0.0, extract_ms = 0.0, verify_ms = 0.0, total_ms = 0.0;
   bool registered() const { return status == SlideStatus::ok || status == SlideStatus::ambiguous; }
 };
 

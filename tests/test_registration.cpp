@@ -448,7 +448,7 @@ TEST(SimulatedTunnel, FusionBeatsIcpAgainstGroundTruth) {
   const auto T_world = io::read_kitti_poses((dir / "poses_kitti.txt").string());
   ASSERT_EQ(T_world.size(), 5u);
   PairConfig cfg;
-  std::vector<double> fusion_err, icp_err;
+  std::vector<double> fusion_err, icp_err, slide_err;
   for (std::size_t i = 0; i + 1 < T_world.size(); ++i) {
     char a[64], b[64];
     std::snprintf(a, sizeof a, "scans/scan_%03zu.pcd", i);
@@ -459,8 +459,15 @@ TEST(SimulatedTunnel, FusionBeatsIcpAgainstGroundTruth) {
     fusion_err.push_back(mean_point_error(nw, f.T_base_new, truth));
     const PairResult icp = register_pair(base, nw, PairMethod::Icp, cfg);
     icp_err.push_back(mean_point_error(nw, icp.T_base_new, truth));
-    std::printf("PAIR %zu fusion %.3f m (%s)  icp %.3f m\n", i, fusion_err.back(), f.status.c_str(), icp_err.back());
+    const PairResult sl = register_pair(base, nw, PairMethod::Slide, cfg, std::nullopt, &f.base_axis, &f.new_axis);
+    slide_err.push_back(mean_point_error(nw, sl.T_base_new, truth));
+    std::printf("PAIR %zu fusion %.3f m (%s)  slide %.3f m  icp %.3f m\n", i, fusion_err.back(), f.status.c_str(),
+                slide_err.back(), icp_err.back());
   }
+  // Slide images alone (choosing among the curve's minima by the plane fit): issue #5 asks 90% of
+  // pairs under 30 cm; measured 82% on the 22 pairs of seed 1 but 2 of these 4 (seed 7), which is what
+  // this holds. The gap is in docs/registration.md.
+  EXPECT_GE(std::count_if(slide_err.begin(), slide_err.end(), [](double e) { return e < 0.30; }), 2);
   std::vector<double> sorted = fusion_err;
   std::sort(sorted.begin(), sorted.end());
   const auto under = std::count_if(fusion_err.begin(), fusion_err.end(), [](double e) { return e < 0.10; });

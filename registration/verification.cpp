@@ -1,0 +1,50 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "registration/verification.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+
+namespace slidemap {
+
+double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
+                         const Eigen::Isometry3d& T, double c) {
+  if (sample.empty()) return 0.0;
+  double cost = 0.0;
+  for (const auto& pf : sample) {
+    const Eigen::Vector3d p = T * pf.cast<double>();
+    const auto nn = index.knn(p, 10);
+    double r2 = c * c;
+    if (nn.size() >= 5 && nn.front().squared_distance_m2 <= 9.0 * c * c) {
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (const auto& n : nn) mean += base.points[n.index].cast<double>();
+      mean /= double(nn.size());
+      Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+      for (const auto& n : nn) {
+        const Eigen::Vector3d d = base.points[n.index].cast<double>() - mean;
+        C += d * d.transpose();
+      }
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
+      const double r = es.eigenvectors().col(0).dot(p - mean);
+      r2 = std::min(r * r, c * c);
+    }
+    cost += r2;
+  }
+  return 1.0 - cost / (c * c * double(sample.size()));
+}
+
+double verification_scale(double point_spacing_m, double voxel_m) {
+  return std::clamp(3.0 * std::max(point_spacing_m, 0.0), 0.01, std::max(0.01, voxel_m));
+}
+
+double refinement_voxel(double point_spacing_m, double tunnel_radius_m) {
+  return std::max(2.0 * std::max(point_spacing_m, 0.0), tunnel_radius_m / 15.0);
+}
+
+std::vector<Eigen::Vector3f> verification_sample(const PointCloud& cloud, std::size_t n) {
+  std::vector<Eigen::Vector3f> sample;
+  const std::size_t stride = std::max<std::size_t>(1, cloud.size() / std::max<std::size_t>(1, n));
+  for (std::size_t i = 0; i < cloud.size(); i += stride) sample.push_back(cloud.points[i]);
+  return sample;
+}
+
+}  // namespace slidemap

@@ -1,0 +1,33 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+/// Verification of an alignment by the point-to-plane fit of the new scan to the base at full
+/// resolution. Sliding along a tunnel keeps points on the walls (small point-to-point distances are no
+/// evidence), but the wall texture then misses by its amplitude, which full-resolution planes see. Used
+/// by the Fusion algorithm to choose among refined hypotheses, and by slide image registration to
+/// choose among the d curve's minima.
+#include <Eigen/Geometry>
+#include <vector>
+#include "geometry/knn_search.hpp"
+#include "geometry/point_cloud.hpp"
+
+namespace slidemap {
+
+/// For `sample` (new points) moved by T, the point-to-plane residual r against the base's local plane
+/// (PCA of its 10 nearest points), scored 1 - mean(min(r^2, c^2)) / c^2, in [0, 1]; a point without a
+/// base point within 3c costs c^2. `index` is built over `base.points`.
+double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
+                         const Eigen::Isometry3d& T, double c);
+
+/// The residual scale c from the data: three point spacings (the noise and sampling floor), within
+/// [1 cm, the refinement voxel].
+double verification_scale(double point_spacing_m, double voxel_m);
+
+/// The refinement voxel from the data: the larger of 2 x the point spacing and a fifteenth of the
+/// tunnel radius.
+double refinement_voxel(double point_spacing_m, double tunnel_radius_m);
+
+/// A fixed subset of about `n` of the cloud's points (every k-th). (A spatially even subset, after a
+/// voxel grid of 5 or 10 cm, verified worse: simulated tunnel slide pairs under 10 cm 82% -> 73%.)
+std::vector<Eigen::Vector3f> verification_sample(const PointCloud& cloud, std::size_t n = 4000);
+
+}  // namespace slidemap
