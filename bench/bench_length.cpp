@@ -96,10 +96,13 @@ json seen_length(const sim::World& world, const PointCloud& cloud, const Eigen::
   return {{"seen_m", q(0.99) - q(0.01)}, {"s_lo_m", q(0.01)}, {"s_hi_m", q(0.99)}, {"sensor_s_m", sensor_s}};
 }
 
-int cmd_simulate(const std::string& out, const std::string& ranges, double world_length, unsigned seed) {
+int cmd_simulate(const std::string& out, const std::string& ranges, double world_length, unsigned seed, double width,
+                 double height) {
   sim::TunnelConfig tc;
   tc.seed = seed;
   tc.length_m = world_length;
+  if (width > 0) tc.width_m = width;
+  if (height > 0) tc.height_m = height;
   const sim::World world = sim::make_tunnel_world(tc);
   sim::SequenceConfig sc;
   sc.seed = seed;
@@ -112,7 +115,8 @@ int cmd_simulate(const std::string& out, const std::string& ranges, double world
     std::snprintf(name, sizeof name, "range-%g", r);
     const fs::path dir = fs::path(out) / name;
     fs::create_directories(dir / "scans");
-    json info = {{"max_range_m", r}, {"world_length_m", world.length_m}, {"seed", seed}, {"scans", json::array()}};
+    json info = {{"max_range_m", r}, {"world_length_m", world.length_m}, {"width_m", tc.width_m}, {"height_m", tc.height_m},
+                 {"seed", seed}, {"scans", json::array()}};
     const sim::SequenceResult res = sim::simulate_sequence(world, sc, [&](sim::SequenceScan&& s) {
       char scan_name[32];
       std::snprintf(scan_name, sizeof scan_name, "scan_%03zu.pcd", s.index);
@@ -341,7 +345,7 @@ int main(int argc, char** argv) {
   CLI::App app{"slidemap-bench-length: registration time against tunnel length, and per stage"};
   app.require_subcommand(1);
   std::string out = "bench-out/length", ranges = "5,10,20,40", lengths, pair, method = "fusion";
-  double world_length = 200.0, voxel = 0.02;
+  double world_length = 200.0, voxel = 0.02, width = 0.0, height = 0.0;
   unsigned seed = 1;
   std::string threads = "0";
   int repeats = 3, index = 0;
@@ -351,6 +355,8 @@ int main(int argc, char** argv) {
   sim->add_option("--world-length", world_length, "tunnel length (m)")->capture_default_str();
   sim->add_option("--seed", seed, "world and path seed")->capture_default_str();
   sim->add_option("--lengths", lengths, "instead of ranges: merged scans seeing these lengths (m), comma-separated");
+  sim->add_option("--width", width, "with --ranges: tunnel width (m; 0 = the default 1.2)");
+  sim->add_option("--height", height, "with --ranges: tunnel height (m; 0 = the default 1.8)");
   sim->add_option("--voxel", voxel, "centre-point voxel of the merged scans (m)")->capture_default_str();
   auto* run = app.add_subcommand("run", "register one pair, print a JSON line");
   run->add_option("--pair", pair, "folder with scans/*.pcd + poses_kitti.txt")->required();
@@ -361,7 +367,7 @@ int main(int argc, char** argv) {
   run->add_option("--repeats", repeats, "runs (the median is reported)")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   try {
-    if (sim->parsed()) return lengths.empty() ? cmd_simulate(out, ranges, world_length, seed) : cmd_submaps(out, lengths, voxel, seed);
+    if (sim->parsed()) return lengths.empty() ? cmd_simulate(out, ranges, world_length, seed, width, height) : cmd_submaps(out, lengths, voxel, seed);
     return cmd_run(pair, index, method, threads, repeats);
   } catch (const std::exception& e) {
     std::cerr << "slidemap-bench-length: error: " << e.what() << "\n";

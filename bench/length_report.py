@@ -144,6 +144,39 @@ def length_section(rows, out, d):
         pass
 
 
+def wide_section(rows, out):
+    """Single scans of the 4 x 4 m tunnel: x = the extended axis the slide images cover."""
+    if not rows:
+        return []
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["method"], r["threads"]), []).append(r)
+    out.append(f"\nSingle scans of a 4 m x 4 m tunnel: {load_range(rows)}; medians of {rows[0]['repeats']} runs, "
+               "1 and 2 threads alternating in one process; stage columns in ms.\n")
+    out.append("| method | threads | max range (m) | axis covered by the images (m) | tunnel seen (m) | points per scan | images | total (ms) | CPU (ms) | axis | slide images | compare | refine | point error (m) | status |")
+    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    fits = []
+    for (m, th), v in sorted(groups.items()):
+        v.sort(key=lambda r: r["info"]["max_range_m"])
+        for r in v:
+            ms = r["ms"]
+            out.append(f"| {m} | {th} | {r['info']['max_range_m']:g} | {r.get('base_axis_used_length_m', 0):.1f} | {seen(r):.1f} | "
+                       f"{r['points_base']:,} / {r['points_new']:,} | {r['images']} | {ms['total']:.0f} | {ms.get('cpu', 0):.0f} | "
+                       + " | ".join(f"{ms.get(k, 0):.0f}" for k in ("axis", "slide_images", "compare", "refine"))
+                       + f" | {r['error_m']:.3f} | {r['status']} |")
+        xs = [r.get("base_axis_used_length_m", 0) for r in v]
+        if len(v) >= 2 and min(xs) > 0:
+            parts = [f"total A^{slope(xs, [r['ms']['total'] for r in v]):.2f}", f"CPU time A^{slope(xs, [r['ms']['cpu'] for r in v]):.2f}"]
+            for k in ("axis", "slide_images", "compare", "refine"):
+                ys = [r["ms"].get(k, 0) for r in v]
+                if min(ys) > 1:
+                    parts.append(f"{k} A^{slope(xs, ys):.2f}")
+            fits.append(f"- {m}, {th} thread{'s' if th > 1 else ''}: " + ", ".join(parts))
+    out.append("\nLog-log fits against the axis length the images cover, A:\n")
+    out += fits
+    return groups
+
+
 def stage_section(rows, out):
     if not rows:
         return
@@ -180,6 +213,7 @@ def main(d):
         pv = json.load(open(p))
         out.append(f"Measured at commit `{pv['commit']}`" + (f" (uncommitted: {pv['uncommitted'].strip()})" if pv["uncommitted"].strip() else "") + ".\n")
     length_section(load(os.path.join(d, "length.jsonl")), out, d)
+    wide_section(load(os.path.join(d, "wide.jsonl")), out)
     stage_section(load(os.path.join(d, "stages.jsonl")), out)
     with open(os.path.join(d, "length.md"), "w") as f:
         f.write("\n".join(out) + "\n")

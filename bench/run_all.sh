@@ -40,6 +40,7 @@ done
 /usr/bin/python3 bench/micro_report.py "$out/micro"
 
 # 4. Tunnel length: merged scans seeing 10-80 m of one simulated tunnel, slide and fusion, 1 and 2
-# threads, one process per size, method and thread count (peak RSS per size); then the stage times
+# threads, one process per size, method and thread count (peak RSS per size); single scans of a 4 m
+# wide tunnel at 10-80 m range (constant points); then the stage times
 # of one ~150k-point pair (pair 002-003 of the simulated tunnel, raw points), 1 and 2 threads.
 bash bench/run_length.sh "$build" "$out/length"

@@ -3,7 +3,7 @@
 # Registration time against tunnel length, and the time per stage of one ~150k-point pair
 # (docs/benchmarks.md "Tunnel length" and "Time per stage"). Usage, from the repository root, after a
 # build with -DSLIDEMAP_BUILD_BENCH=ON:  bash bench/run_length.sh [BUILD_DIR] [OUT_DIR]
-# LENGTHS, REPEATS, THREADS override the defaults; SKIP_LENGTH=1 runs the stage pair only. Writes OUT_DIR/{length,stages}.jsonl, length.md,
+# LENGTHS, REPEATS, THREADS override the defaults; SKIP_LENGTH=1 / SKIP_WIDE=1 leave out those parts. Writes OUT_DIR/{length,stages}.jsonl, length.md,
 # bench_length.png. About 15 minutes on 2 idle cores.
 set -euo pipefail
 build=${1:-build-bench}
@@ -33,6 +33,22 @@ for t in $threads; do
   done
 done
 fi  # SKIP_LENGTH
+
+# Single scans of a wider tunnel (4 x 4 m): a longer maximum range does lengthen what one scan sees
+# there, at a constant number of points. 1 and 2 threads alternate in one process.
+if [[ -z "${SKIP_WIDE:-}" ]]; then
+if [[ ! -f "$out/data/wide/range-80/info.json" ]]; then
+  "$bin" simulate --out "$out/data/wide" --ranges 10,20,40,80 --world-length 200 --width 4 --height 4 >"$out/simulate-wide.jsonl"
+fi
+: >"$out/wide.jsonl"
+for m in slide fusion; do
+  for r in 10 20 40 80; do
+    log_load "wide $r $m" >>"$out/wide.jsonl"
+    "$bin" run --pair "$out/data/wide/range-$r" --method "$m" --threads "${threads// /,}" --repeats "$repeats" \
+      | tee -a "$out/wide.jsonl" | cut -c1-160
+  done
+done
+fi  # SKIP_WIDE
 
 # Stage times: pair 002-003 of the simulated 8-scan up-and-back tunnel, raw points (~150k per scan).
 # (In pair 000-001, scan 001 has no axis: "length 1.48 diameters (need 1.5)"; with fewer scans the
