@@ -47,13 +47,16 @@ def classify(stack):
 
 
 def main():
-    counts, total, stack = {}, 0, []
+    counts, par, total, stack = {}, {}, 0, []
 
     def flush():
         nonlocal total
         if stack and any("register_pair" in f for f in stack):
             c = classify(stack) or "other in register_pair"
             counts[c] = counts.get(c, 0) + 1
+            # Inside a TBB parallel_for body: work a second thread could share.
+            if any("tbb::detail::d1::start_for" in f for f in stack):
+                par[c] = par.get(c, 0) + 1
             total += 1
 
     for line in sys.stdin:
@@ -67,10 +70,13 @@ def main():
             stack.append(parts[1])
     flush()
     print(f"{total} samples inside register_pair\n")
-    print("| where | share |\n|---|---:|")
+    print("| where | share | of it inside parallel loops |\n|---|---:|---:|")
     order = [r[0] for r in RULES]
     for name in sorted(counts, key=lambda n: order.index(n) if n in order else 99):
-        print(f"| {name} | {100.0 * counts[name] / total:.1f} % |")
+        print(f"| {name} | {100.0 * counts[name] / total:.1f} % | {100.0 * par.get(name, 0) / counts[name]:.0f} % |")
+    p = sum(par.values()) / total
+    print(f"\nInside TBB parallel loops: {100 * p:.0f} % of the samples; Amdahl's bound for 2 threads: "
+          f"{1 / ((1 - p) + p / 2):.2f}x (for a one-thread profile).")
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ log_load() { echo "{\"load\": \"$(cut -d' ' -f1-3 /proc/loadavg)\", \"utc\": \"$
 dirty=$(git status --short geometry axis registration simulation bench 2>/dev/null | tr '\n' ' ' | sed 's/"/ /g')
 echo "{\"commit\": \"$(git rev-parse --short HEAD 2>/dev/null)\", \"uncommitted\": \"$dirty\"}" >"$out/provenance.json"
 
-# Tunnel length: simulated once (data reused when already there).
+# 1. Tunnel length: merged scans, simulated once (data reused when already there).
 if [[ -z "${SKIP_LENGTH:-}" ]]; then
 if [[ ! -f "$out/data/length-${lengths##*,}/info.json" ]]; then
   "$bin" simulate --out "$out/data" --lengths "$lengths" --voxel 0.02 >"$out/simulate.jsonl"
@@ -34,7 +34,7 @@ for t in $threads; do
 done
 fi  # SKIP_LENGTH
 
-# Single scans of a wider tunnel (4 x 4 m): a longer maximum range does lengthen what one scan sees
+# 1b. Single scans of a wider tunnel (4 x 4 m): a longer maximum range does lengthen what one scan sees
 # there, at a constant number of points. 1 and 2 threads alternate in one process.
 if [[ -z "${SKIP_WIDE:-}" ]]; then
 if [[ ! -f "$out/data/wide/range-80/info.json" ]]; then
@@ -50,7 +50,7 @@ for m in slide fusion; do
 done
 fi  # SKIP_WIDE
 
-# Stage times: pair 002-003 of the simulated 8-scan up-and-back tunnel, raw points (~150k per scan).
+# 2. Stage times: pair 002-003 of the simulated 8-scan up-and-back tunnel, raw points (~150k per scan).
 # (In pair 000-001, scan 001 has no axis: "length 1.48 diameters (need 1.5)"; with fewer scans the
 # turnaround comes earlier.)
 if [[ ! -f "$out/data/stage-pair/poses_kitti.txt" ]]; then
