@@ -12,6 +12,7 @@ lengths=${LENGTHS:-10,20,40,80}
 repeats=${REPEATS:-3}
 threads=${THREADS:-1 2}
 mkdir -p "$out"
+cmake --build "$build" -j2 --target slidemap slidemap-bench-length >/dev/null
 bin="$build/slidemap-bench-length"
 log_load() { echo "{\"load\": \"$(cut -d' ' -f1-3 /proc/loadavg)\", \"utc\": \"$(date -u +%FT%TZ)\", \"what\": \"$1\"}"; }
 # What was measured: the commit, and any uncommitted change in the code the bench links.
