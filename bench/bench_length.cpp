@@ -18,8 +18,9 @@
 // BoxSearch build + one query per image, re-timed here on the very boxes register_slide cut, since
 // make_slide_images reports partition and histograms together), images (the rest of image
 // building: histograms, blur levels, axis extension), compare (both axis orientations: the slide
-// total minus images and transform, because SlideRegistrationResult::compare_ms holds the chosen
-// orientation's comparison only), transform (SVD per hypothesis), refine (fusion: downsampling,
+// total minus images, transform and verify, because SlideRegistrationResult::compare_ms holds the chosen
+// orientation's comparison only), transform (SVD per hypothesis), verify (the slide hypotheses scored
+// by a full-resolution point-to-plane fit, when there are several), refine (fusion: downsampling,
 // overlap per hypothesis, ICP, verification), other (register_pair's remainder).
 #include <sys/resource.h>
 #include <tbb/global_control.h>
@@ -267,9 +268,10 @@ void run_once(const PointCloud& base, const PointCloud& cloud_new, PairMethod me
     t["partition_build"].push_back(build);
     t["slide_images"].push_back(s.images_ms);  // partition + histograms, as measured inside
     t["images"].push_back(std::max(0.0, s.images_ms - part));
-    t["compare"].push_back(std::max(0.0, s.total_ms - s.images_ms - s.extract_ms));
+    t["compare"].push_back(std::max(0.0, s.total_ms - s.images_ms - s.extract_ms - s.verify_ms));
     t["compare_chosen"].push_back(s.compare_ms);
     t["transform"].push_back(s.extract_ms);
+    t["verify"].push_back(s.verify_ms);
     staged += s.total_ms;
   }
   if (method == PairMethod::Fusion || method == PairMethod::FusionNdt) {

@@ -11,12 +11,12 @@ import os
 import sys
 
 STAGES = ["axis", "axis_prepare", "axis_detect", "axis_assess", "slide_images", "partition", "partition_build", "images", "compare", "transform",
-          "refine", "other"]
+          "verify", "refine", "other"]
 NAMES = {"axis": "axis (both scans)", "axis_prepare": "- axis: prepare (scale, voxels)", "axis_detect": "- axis: detect",
          "axis_assess": "- axis: assess", "slide_images": "slide images (both scans)", "partition": "- partition (box search)", "partition_build": "- - of which the search tree build",
-         "images": "- histograms, blur", "compare": "compare (both orientations)", "transform": "transform (SVD)",
+         "images": "- histograms, blur", "compare": "compare (both orientations)", "transform": "transform (SVD)", "verify": "slide verification (full-resolution fit per hypothesis)",
          "refine": "refine (overlap, ICP, verification)", "other": "other", "total": "**total**", "cpu": "CPU time (all threads)"}
-MAIN = ["axis", "slide_images", "partition", "compare", "transform", "refine"]  # the length table's columns
+MAIN = ["axis", "slide_images", "partition", "compare", "transform", "verify", "refine"]  # the length table's columns
 
 
 def fix(r):
@@ -72,8 +72,8 @@ def length_section(rows, out, d):
     for r in rows:
         groups.setdefault((r["method"], r["threads"]), []).append(r)
     out.append(f"Runs: {load_range(rows)}; medians of {rows[0]['repeats']} runs; stage columns in ms.\n")
-    out.append("| method | threads | nominal length (m) | tunnel seen (m) | points per scan | images | total (ms) | CPU (ms) | axis | slide images | of which partition | compare | transform | refine | point error (m) | status | peak RSS (MB) | load |")
-    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|")
+    out.append("| method | threads | nominal length (m) | tunnel seen (m) | points per scan | images | total (ms) | CPU (ms) | axis | slide images | of which partition | compare | transform | verify | refine | point error (m) | status | peak RSS (MB) | load |")
+    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|")
     fits = []
     for (m, th), v in sorted(groups.items()):
         v.sort(key=seen)
@@ -153,8 +153,8 @@ def wide_section(rows, out):
         groups.setdefault((r["method"], r["threads"]), []).append(r)
     out.append(f"\nSingle scans of a 4 m x 4 m tunnel: {load_range(rows)}; medians of {rows[0]['repeats']} runs, "
                "1 and 2 threads alternating in one process; stage columns in ms.\n")
-    out.append("| method | threads | max range (m) | axis covered by the images (m) | tunnel seen (m) | points per scan | images | total (ms) | CPU (ms) | axis | slide images | compare | refine | point error (m) | status |")
-    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    out.append("| method | threads | max range (m) | axis covered by the images (m) | tunnel seen (m) | points per scan | images | total (ms) | CPU (ms) | axis | slide images | compare | verify | refine | point error (m) | status |")
+    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     fits = []
     for (m, th), v in sorted(groups.items()):
         v.sort(key=lambda r: r["info"]["max_range_m"])
@@ -162,12 +162,12 @@ def wide_section(rows, out):
             ms = r["ms"]
             out.append(f"| {m} | {th} | {r['info']['max_range_m']:g} | {r.get('base_axis_used_length_m', 0):.1f} | {seen(r):.1f} | "
                        f"{r['points_base']:,} / {r['points_new']:,} | {r['images']} | {ms['total']:.0f} | {ms.get('cpu', 0):.0f} | "
-                       + " | ".join(f"{ms.get(k, 0):.0f}" for k in ("axis", "slide_images", "compare", "refine"))
+                       + " | ".join(f"{ms.get(k, 0):.0f}" for k in ("axis", "slide_images", "compare", "verify", "refine"))
                        + f" | {r['error_m']:.3f} | {r['status']} |")
         xs = [r.get("base_axis_used_length_m", 0) for r in v]
         if len(v) >= 2 and min(xs) > 0:
             parts = [f"total A^{slope(xs, [r['ms']['total'] for r in v]):.2f}", f"CPU time A^{slope(xs, [r['ms']['cpu'] for r in v]):.2f}"]
-            for k in ("axis", "slide_images", "compare", "refine"):
+            for k in ("axis", "slide_images", "compare", "verify", "refine"):
                 ys = [r["ms"].get(k, 0) for r in v]
                 if min(ys) > 1:
                     parts.append(f"{k} A^{slope(xs, ys):.2f}")
@@ -200,7 +200,7 @@ def stage_section(rows, out):
     for m in sorted({m for m, _ in cols}):
         if (m, 1) in by and (m, 2) in by:
             a, b = by[(m, 1)]["ms"], by[(m, 2)]["ms"]
-            sp.append(f"{m}: " + ", ".join(f"{s} {a[s] / b[s]:.2f}x" for s in ["axis", "slide_images", "compare", "refine", "total"]
+            sp.append(f"{m}: " + ", ".join(f"{s} {a[s] / b[s]:.2f}x" for s in ["axis", "slide_images", "compare", "verify", "refine", "total"]
                                            if s in a and s in b and b[s] > 1))
     if sp:
         out.append("\nSpeed-up of 2 threads over 1 (time with 1 / time with 2): " + "; ".join(sp) + ".")
