@@ -184,7 +184,6 @@ def distances(axis_points, truth):
     """Fine samples of the axis, their arc length, their distance to the truth, and a comparable mask."""
     length = np.linalg.norm(np.diff(axis_points, axis=0), axis=1).sum()
     fine, s = resample(axis_points, min(0.1, max(length / 1000.0, 1e-3)))
-    # Only the part of the truth near the scan matters; crop it for speed (keeping its real ends).
     dist, beyond = project(fine, truth)
     return fine, s, dist, ~beyond
 
