@@ -51,9 +51,9 @@ for m in slide fusion; do
 done
 fi  # SKIP_WIDE
 
-# 2. Stage times: pair 002-003 of the simulated 8-scan up-and-back tunnel, raw points (~150k per scan).
-# (In pair 000-001, scan 001 has no axis: "length 1.48 diameters (need 1.5)"; with fewer scans the
-# turnaround comes earlier.)
+# 2. Stage times: pair 002-003 of the simulated 8-scan up-and-back tunnel, raw points (~150k per scan),
+# a plain pair on the way up. (A 2-scan run is up and back too: its second stop has turned round, faces
+# the tunnel's start wall and has no axis.)
 if [[ ! -f "$out/data/stage-pair/poses_kitti.txt" ]]; then
   "$build/slidemap" simulate tunnel --raw --scans 8 --seed 1 --out "$out/data/stage-pair" >/dev/null 2>&1
 fi
