@@ -5,7 +5,9 @@
 
 #include "geometry/error.hpp"
 #include "geometry/stopwatch.hpp"
+#include "geometry/knn_search.hpp"
 #include "geometry/voxel_grid.hpp"
+#include "registration/verification.hpp"
 
 namespace slidemap {
 const char* method_name(PairMethod m) {
@@ -65,31 +67,66 @@ PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, Pa
     fc.refine = method == PairMethod::FusionNdt ? RefineMethod::Ndt : RefineMethod::Icp;
     std::vector<Eigen::Isometry3d> priors;
     if (init) priors.push_back(*init);
-    FusionResult f = register_fusion(base, r.base_axis, cloud_new, r.new_axis, fc, priors);
-    r.T_base_new = f.T_base_new;
-    r.registered = f.registered();
-    r.status = f.status;
-    r.message = f.message;
-    r.refinement_accepted = f.refinement_accepted;
-    r.verification_quality = f.verification_quality;
-    r.hypotheses_tried = f.hypotheses_tried;
-    r.hypothesis_chosen = f.hypothesis_chosen;
-    r.prior_chosen = f.prior_chosen;
-    r.trials = f.trials;
-    if (f.refine.iterations > 0) {
-      r.refine = f.refine;
-      r.degeneracy = f.degeneracy;
-    }
-    r.slide = std::move(f.slide);
+    auto take = [&](FusionResult f) {
+      r.T_base_new = f.T_base_new;
+      r.registered = f.registered();
+      r.status = f.status;
+      r.message = f.message;
+      r.refinement_accepted = f.refinement_accepted;
+      r.verification_quality = f.verification_quality;
+      r.hypotheses_tried = f.hypotheses_tried;
+      r.hypothesis_chosen = f.hypothesis_chosen;
+      r.prior_chosen = f.prior_chosen;
+      r.trials = f.trials;
+      if (f.refine.iterations > 0) {
+        r.refine = f.refine;
+        r.degeneracy = f.degeneracy;
+      }
+      r.slide = std::move(f.slide);
+    };
+    take(register_fusion(base, r.base_axis, cloud_new, r.new_axis, fc, priors));
     if (!r.registered) {
       // Not a tunnel (no axis) or no usable overlap of the image sequences: what a user of PCL or
       // Open3D would still expect is a local answer, so fall back to ICP from the initial guess (or
       // identity), and say so in the status.
-      PairResult icp = register_pair(base, cloud_new, PairMethod::Icp, config, init);
+      const std::string why = r.status + (r.message.empty() ? "" : ": " + r.message);
+      // On fusion's refinement grid when the scan's size is known (a full-resolution ICP from identity
+      // took 5-10 s on the simulated mine's 150k-point scans).
+      PairConfig icp_config = config;
+      if (icp_config.icp_voxel_m <= 0 && r.base_axis.tunnel_radius_m > 0)
+        icp_config.icp_voxel_m = refinement_voxel(r.base_axis.point_spacing_m, r.base_axis.tunnel_radius_m);
+      PairResult icp = register_pair(base, cloud_new, PairMethod::Icp, icp_config, init);
+      // A scan the axis assessment rejected (too few closed cross-sections: a drift with side openings,
+      // a short view) still has its centreline; fusion on it is one more answer, and the full-resolution
+      // fit chooses between it and the ICP fallback.
+      const bool weak = r.status == "no_axis" && config.weak_axis_fallback && r.base_axis.axis.size() >= 2 &&
+                        r.new_axis.axis.size() >= 2;
+      if (weak) {
+        AxisResult b = r.base_axis, n = r.new_axis;
+        b.status = n.status = AxisStatus::ok;
+        FusionResult f = register_fusion(base, b, cloud_new, n, fc, priors);
+        if (f.registered()) {
+          const KnnIndex index(base.points);
+          const auto sample = verification_sample(cloud_new);
+          const double spacing = r.base_axis.point_spacing_m;
+          const double radius = r.base_axis.tunnel_radius_m > 0 ? r.base_axis.tunnel_radius_m : 1.0;
+          const double c = verification_scale(spacing, refinement_voxel(spacing, radius));
+          const double q_fusion = plane_fit_quality(index, base, sample, f.T_base_new, c);
+          const double q_icp = plane_fit_quality(index, base, sample, icp.T_base_new, c);
+          if (q_fusion > q_icp) {
+            take(std::move(f));
+            r.verification_quality = q_fusion;
+            r.message = "an axis was rejected (" + why + "); fusion on it fitted better than ICP (" +
+                        std::to_string(q_fusion) + " against " + std::to_string(q_icp) + ")";
+            r.status = "weak_axis";
+            r.total_ms = ms_since(t0);
+            return r;
+          }
+        }
+      }
       r.T_base_new = icp.T_base_new;
       r.registered = icp.registered;
-      r.message = "slide images failed (" + r.status + (r.message.empty() ? "" : ": " + r.message) +
-                  "); fell back to ICP from " + (init ? "the initial guess" : "identity");
+      r.message = "slide images failed (" + why + "); fell back to ICP from " + (init ? "the initial guess" : "identity");
       r.status = "icp_fallback";
       r.refine = icp.refine;
       r.degeneracy = icp.degeneracy;

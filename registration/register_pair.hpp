@@ -27,6 +27,9 @@ struct PairConfig {
   double icp_voxel_m = 0.0;
   /// Gravity in the scan frames (any length); sets the axis detectors' gravity reference.
   Eigen::Vector3d gravity = -Eigen::Vector3d::UnitZ();
+  /// Fusion, when an axis was rejected by the tunnel assessment but a centreline exists: also run fusion
+  /// on it and keep it when it fits better than the ICP fallback (status "weak_axis").
+  bool weak_axis_fallback = true;
 };
 
 struct PairResult {

@@ -477,3 +477,27 @@ TEST(SimulatedTunnel, FusionBeatsIcpAgainstGroundTruth) {
   std::sort(isorted.begin(), isorted.end());
   EXPECT_GT(0.5 * (isorted[1] + isorted[2]), 0.5) << "ICP from identity slides along the tunnel (the thesis's finding)";
 }
+
+TEST(SimulatedMine, RejectedAxisStillRegistersWhenItFitsBetterThanIcp) {
+  // In the simulated mine (seed 1) scans 10, 11 and 22 are rejected by the axis assessment (fewer than
+  // half of their cross-sections close: side drifts). Pairs 9-10 and 11-12 then fell back to ICP from
+  // identity (2.3 and 2.5 m off); fusion on the rejected centreline, kept when it fits better, must
+  // register them against the simulator's ground truth.
+  const auto dir = temp_dir("mine");
+  const CliRun sim = run("simulate mine --out " + dir.string() + " --scans 13 --seed 1");
+  ASSERT_EQ(sim.code, 0);
+  const auto T_world = io::read_kitti_poses((dir / "poses_kitti.txt").string());
+  ASSERT_EQ(T_world.size(), 13u);
+  PairConfig cfg;
+  for (std::size_t i : {9u, 11u}) {
+    char a[64], b[64];
+    std::snprintf(a, sizeof a, "scans/scan_%03zu.pcd", i);
+    std::snprintf(b, sizeof b, "scans/scan_%03zu.pcd", i + 1);
+    const PointCloud base = io::read_cloud((dir / a).string()).cloud, nw = io::read_cloud((dir / b).string()).cloud;
+    const Eigen::Isometry3d truth = T_world[i].inverse() * T_world[i + 1];
+    const PairResult f = register_pair(base, nw, PairMethod::Fusion, cfg);
+    const double e = mean_point_error(nw, f.T_base_new, truth);
+    std::printf("PAIR %zu fusion %.3f m (%s) %s\n", i, e, f.status.c_str(), f.message.c_str());
+    EXPECT_LT(e, 0.10) << "pair " << i << ": " << f.status;
+  }
+}
