@@ -117,7 +117,7 @@ def length_section(rows, out, d):
             xs = [seen(r) for r in v]
             for s in MAIN:
                 ys = [r["ms"].get(s, 0) for r in v]
-                if max(ys) > 1:
+                if max(ys) > 10:  # leaves out the sub-millisecond transform
                     axes[1].plot(xs, ys, "o-", label=s)
             axes[1].set_title(f"fusion per stage, {th} thread(s)")
         xs_all = sorted({seen(r) for r in rows})
