@@ -32,9 +32,16 @@ struct FusionConfig {
   /// overlap the untrimmed fit is pulled along the axis by the rim of the other scan, even from the true
   /// pose (the simulated tunnel's pair 10-12: 2.3 m untrimmed, 5 mm trimmed). Trimming more (20%) lets
   /// flipped hypotheses fit better (that tunnel's pairs 1-2 and 15-16 flip at 20%, not at 10%).
+  /// At most 25 iterations per stage of the coarse-to-fine schedule (IcpConfig's own default: 60; the
+  /// `icp` method uses this config too, so up to 125 over its 5 stages; PCL's default is 10 in all,
+  /// Open3D's 30). A true seed
+  /// converges well within it, and a wrong one slides slowly along the tube until the cap, so the cap is
+  /// most of the cost of verifying hypotheses. Measured on the simulated worlds (22 pairs each): the
+  /// same pairs under 10 cm (tunnel 21, hall 15, mine 20), fusion 757 -> 503 ms per tunnel pair.
   IcpConfig icp = [] {
     IcpConfig c;
     c.trim_fraction = 0.1;
+    c.max_iterations = 25;
     return c;
   }();
   NdtConfig ndt;
