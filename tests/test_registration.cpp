@@ -378,6 +378,7 @@ INSTANTIATE_TEST_SUITE_P(Methods, FusionRefine, ::testing::Values(RefineMethod::
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <tuple>
 
 #include "geometry/io/cloud_io.hpp"
 #include "geometry/io/poses.hpp"
@@ -441,20 +442,36 @@ TEST(RegisterCommand, JsonContractOnSyntheticPairAndCleanErrors) {
   EXPECT_EQ(run("register " + (dir / "base.pcd").string() + " " + (dir / "new.pcd").string() + " --gravity 0,0,0").code, 1);
 }
 
-TEST(SimulatedTunnel, FusionBeatsIcpAgainstGroundTruth) {
-  const auto dir = temp_dir("sim");
-  const CliRun sim = run("simulate tunnel --out " + dir.string() + " --scans 5 --forward --seed 7");
-  ASSERT_EQ(sim.code, 0);
-  const auto T_world = io::read_kitti_poses((dir / "poses_kitti.txt").string());
-  ASSERT_EQ(T_world.size(), 5u);
-  PairConfig cfg;
-  std::vector<double> fusion_err, icp_err, slide_err;
-  for (std::size_t i = 0; i + 1 < T_world.size(); ++i) {
+/// A simulated sequence (`slidemap simulate WORLD --out DIR ARGS`) and its ground-truth poses.
+struct SimulatedRun {
+  std::filesystem::path dir;
+  std::vector<Eigen::Isometry3d> T_world;
+  /// Scans i and i + 1, and the true T_i_(i+1).
+  std::tuple<PointCloud, PointCloud, Eigen::Isometry3d> pair(std::size_t i) const {
     char a[64], b[64];
     std::snprintf(a, sizeof a, "scans/scan_%03zu.pcd", i);
     std::snprintf(b, sizeof b, "scans/scan_%03zu.pcd", i + 1);
-    const PointCloud base = io::read_cloud((dir / a).string()).cloud, nw = io::read_cloud((dir / b).string()).cloud;
-    const Eigen::Isometry3d truth = T_world[i].inverse() * T_world[i + 1];
+    return {io::read_cloud((dir / a).string()).cloud, io::read_cloud((dir / b).string()).cloud,
+            T_world[i].inverse() * T_world[i + 1]};
+  }
+};
+
+SimulatedRun simulate_run(const std::string& world, const std::string& args) {
+  SimulatedRun r;
+  r.dir = temp_dir(world);
+  const CliRun sim = run("simulate " + world + " --out " + r.dir.string() + " " + args);
+  EXPECT_EQ(sim.code, 0) << sim.out;
+  r.T_world = io::read_kitti_poses((r.dir / "poses_kitti.txt").string());
+  return r;
+}
+
+TEST(SimulatedTunnel, FusionBeatsIcpAgainstGroundTruth) {
+  const SimulatedRun sim = simulate_run("tunnel", "--scans 5 --forward --seed 7");
+  ASSERT_EQ(sim.T_world.size(), 5u);
+  PairConfig cfg;
+  std::vector<double> fusion_err, icp_err, slide_err;
+  for (std::size_t i = 0; i + 1 < sim.T_world.size(); ++i) {
+    const auto [base, nw, truth] = sim.pair(i);
     const PairResult f = register_pair(base, nw, PairMethod::Fusion, cfg);
     fusion_err.push_back(mean_point_error(nw, f.T_base_new, truth));
     const PairResult icp = register_pair(base, nw, PairMethod::Icp, cfg);
@@ -483,18 +500,11 @@ TEST(SimulatedMine, RejectedAxisStillRegistersWhenItFitsBetterThanIcp) {
   // half of their cross-sections close: side drifts). Pairs 9-10 and 11-12 then fell back to ICP from
   // identity (2.3 and 2.5 m off); fusion on the rejected centreline, kept when it fits better, must
   // register them against the simulator's ground truth.
-  const auto dir = temp_dir("mine");
-  const CliRun sim = run("simulate mine --out " + dir.string() + " --scans 13 --seed 1");
-  ASSERT_EQ(sim.code, 0);
-  const auto T_world = io::read_kitti_poses((dir / "poses_kitti.txt").string());
-  ASSERT_EQ(T_world.size(), 13u);
+  const SimulatedRun sim = simulate_run("mine", "--scans 13 --seed 1");
+  ASSERT_EQ(sim.T_world.size(), 13u);
   PairConfig cfg;
   for (std::size_t i : {9u, 11u}) {
-    char a[64], b[64];
-    std::snprintf(a, sizeof a, "scans/scan_%03zu.pcd", i);
-    std::snprintf(b, sizeof b, "scans/scan_%03zu.pcd", i + 1);
-    const PointCloud base = io::read_cloud((dir / a).string()).cloud, nw = io::read_cloud((dir / b).string()).cloud;
-    const Eigen::Isometry3d truth = T_world[i].inverse() * T_world[i + 1];
+    const auto [base, nw, truth] = sim.pair(i);
     const PairResult f = register_pair(base, nw, PairMethod::Fusion, cfg);
     const double e = mean_point_error(nw, f.T_base_new, truth);
     std::printf("PAIR %zu fusion %.3f m (%s) %s\n", i, e, f.status.c_str(), f.message.c_str());
