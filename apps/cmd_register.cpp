@@ -179,6 +179,13 @@ Command add_register_command(CLI::App& root) {
             if (r.degeneracy && method == PairMethod::Icp && r.degeneracy->weak_direction != "none")
               std::cerr << "slidemap: warning: ICP left a direction unconstrained (" << r.degeneracy->weak_direction
                         << "): the result may have slid along it\n";
+            // Fewer than half of the new points fit: a small overlap (the simulated tunnel's turnaround
+            // pair verifies at 0.28, its registrable pairs at 0.53 and up).
+            const bool fused = method == PairMethod::Fusion || method == PairMethod::FusionNdt;
+            if (fused && r.registered && r.status != "icp_fallback" && r.verification_quality < 0.5)
+              std::cerr << "slidemap: warning: only " << std::lround(100 * r.verification_quality)
+                        << "% of the new scan fits the base (verification quality): the overlap is small, check the "
+                           "result\n";
             if (opt->json) {
               std::cout << out.dump(2) << "\n";
             } else {
