@@ -125,7 +125,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // Verification at full resolution, on a fixed subset of about 4000 new points.
   const KnnIndex base_full_index(base.points);
   const std::vector<Eigen::Vector3f> sample = verification_sample(cloud_new);
-  const double plane_c = verification_scale(spacing, voxel);
+  const double plane_c = verification_scale(spacing, surface_noise(base_full_index, base), voxel);
   // The verification score of an alignment: the new scan's point-to-plane fit to the base.
   auto verify = [&](const Eigen::Isometry3d& T) { return plane_fit_quality(base_full_index, base, sample, T, plane_c); };
 

@@ -110,7 +110,7 @@ PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, Pa
           const auto sample = verification_sample(cloud_new);
           const double spacing = r.base_axis.point_spacing_m;
           const double radius = r.base_axis.tunnel_radius_m > 0 ? r.base_axis.tunnel_radius_m : 1.0;
-          const double c = verification_scale(spacing, refinement_voxel(spacing, radius));
+          const double c = verification_scale(spacing, surface_noise(index, base), refinement_voxel(spacing, radius));
           const double q_fusion = plane_fit_quality(index, base, sample, f.T_base_new, c);
           const double q_icp = plane_fit_quality(index, base, sample, icp.T_base_new, c);
           if (q_fusion > q_icp) {

@@ -163,7 +163,8 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     const KnnIndex index(base.points);
     const std::vector<Eigen::Vector3f> sample = verification_sample(cloud_new);
     const double radius = base_axis.tunnel_radius_m > 0 ? base_axis.tunnel_radius_m : result.max_radius_m / 2.5;
-    const double c = verification_scale(base_axis.point_spacing_m, refinement_voxel(base_axis.point_spacing_m, radius));
+    const double c = verification_scale(base_axis.point_spacing_m, surface_noise(index, base),
+                                        refinement_voxel(base_axis.point_spacing_m, radius));
     std::size_t best_k = 0;
     for (std::size_t k = 0; k < result.hypotheses.size(); ++k) {
       result.hypothesis_fit.push_back(plane_fit_quality(index, base, sample, result.hypotheses[k].T_base_new, c));

@@ -3,6 +3,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <cmath>
 
 namespace slidemap {
 
@@ -32,8 +33,29 @@ double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const st
   return 1.0 - cost / (c * c * double(sample.size()));
 }
 
-double verification_scale(double point_spacing_m, double voxel_m) {
-  return std::clamp(3.0 * std::max(point_spacing_m, 0.0), 0.01, std::max(0.01, voxel_m));
+double surface_noise(const KnnIndex& index, const PointCloud& cloud, std::size_t n) {
+  std::vector<double> rms;
+  for (const auto& pf : verification_sample(cloud, n)) {
+    const auto nn = index.knn(pf.cast<double>(), 10);
+    if (nn.size() < 5) continue;
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const auto& q : nn) mean += cloud.points[q.index].cast<double>();
+    mean /= double(nn.size());
+    Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+    for (const auto& q : nn) {
+      const Eigen::Vector3d d = cloud.points[q.index].cast<double>() - mean;
+      C += d * d.transpose();
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
+    rms.push_back(std::sqrt(std::max(es.eigenvalues()(0), 0.0) / double(nn.size())));
+  }
+  if (rms.empty()) return 0.0;
+  std::nth_element(rms.begin(), rms.begin() + static_cast<std::ptrdiff_t>(rms.size() / 2), rms.end());
+  return rms[rms.size() / 2];
+}
+
+double verification_scale(double point_spacing_m, double noise_m, double voxel_m) {
+  return std::clamp(3.0 * std::max({point_spacing_m, noise_m, 0.0}), 0.01, std::max(0.01, voxel_m));
 }
 
 double refinement_voxel(double point_spacing_m, double tunnel_radius_m) {

@@ -18,9 +18,15 @@ namespace slidemap {
 double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
                          const Eigen::Isometry3d& T, double c);
 
-/// The residual scale c from the data: three point spacings (the noise and sampling floor), within
-/// [1 cm, the refinement voxel].
-double verification_scale(double point_spacing_m, double voxel_m);
+/// The surface noise of a scan: the median, over about `n` of its points, of the RMS distance of the
+/// 10 nearest points from their PCA plane (m). `index` is built over `cloud.points`.
+double surface_noise(const KnnIndex& index, const PointCloud& cloud, std::size_t n = 500);
+
+/// The residual scale c from the data: three point spacings or three times the surface noise, whichever
+/// is larger (the sampling and noise floor), within [1 cm, the refinement voxel]. With the spacing alone
+/// a dense, noisy scan (the bench's 150k-point jittered tunnel: 5 mm noise at 2 mm spacing) is judged
+/// below its noise, and the verification prefers wrong hypotheses.
+double verification_scale(double point_spacing_m, double noise_m, double voxel_m);
 
 /// The refinement voxel from the data: the larger of 2 x the point spacing and a fifteenth of the
 /// tunnel radius.
