@@ -163,8 +163,13 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     const KnnIndex index(base.points);
     const std::vector<Eigen::Vector3f> sample = verification_sample(cloud_new);
     const double radius = base_axis.tunnel_radius_m > 0 ? base_axis.tunnel_radius_m : result.max_radius_m / 2.5;
-    const double c = verification_scale(base_axis.point_spacing_m, surface_noise(index, base),
-                                        refinement_voxel(base_axis.point_spacing_m, radius));
+    // Unrefined hypotheses are only as exact as the d search (about half a box spacing), so the fit is
+    // judged at that scale at least: at the refinement's 3 cm a 5 cm-off true seed scores like a wrong
+    // one. Simulated pairs under 10 cm, 3 cm -> half a box spacing (5 cm): tunnel seeds 1 / 2 / 7
+    // 82 / 64 / 50 -> 82 / 68 / 75 %, mine 45 -> 55 %; hall 5 -> 5 % (its mean 250 -> 352 cm).
+    const double c = std::max(verification_scale(base_axis.point_spacing_m, surface_noise(index, base),
+                                                 refinement_voxel(base_axis.point_spacing_m, radius)),
+                              0.5 * base_images.box_spacing_m);
     std::size_t best_k = 0;
     for (std::size_t k = 0; k < result.hypotheses.size(); ++k) {
       result.hypothesis_fit.push_back(plane_fit_quality(index, base, sample, result.hypotheses[k].T_base_new, c));

@@ -482,9 +482,9 @@ TEST(SimulatedTunnel, FusionBeatsIcpAgainstGroundTruth) {
                 slide_err.back(), icp_err.back());
   }
   // Slide images alone (choosing among the curve's minima by the plane fit): issue #5 asks 90% of
-  // pairs under 30 cm; measured 82% on the 22 pairs of seed 1 but 2 of these 4 (seed 7), which is what
+  // pairs under 30 cm; measured 82% on the 22 pairs of seed 1 and 3 of these 4 (seed 7), which is what
   // this holds. The gap is in docs/registration.md.
-  EXPECT_GE(std::count_if(slide_err.begin(), slide_err.end(), [](double e) { return e < 0.30; }), 2);
+  EXPECT_GE(std::count_if(slide_err.begin(), slide_err.end(), [](double e) { return e < 0.30; }), 3);
   std::vector<double> sorted = fusion_err;
   std::sort(sorted.begin(), sorted.end());
   const auto under = std::count_if(fusion_err.begin(), fusion_err.end(), [](double e) { return e < 0.10; });
