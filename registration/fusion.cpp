@@ -139,7 +139,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   };
   // Lines 9-24 for one hypothesis: both clouds in the frame whose x axis is the base's mean axis
   // direction, each cut to the other's bounds, then the refinement on that overlap only.
-  auto run_trial = [&](const Eigen::Isometry3d& T_init) {
+  auto run_trial = [&](const Eigen::Isometry3d& T_init, std::optional<double> known_quality_init) {
     Trial t;
     t.T_init = T_init;
     std::vector<Eigen::Vector3d> xn;
@@ -184,13 +184,14 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     std::tie(t.rmse_init, t.share_init) = overlap_fit(base_index, new_ds, T_init, fit_d);
     std::tie(t.rmse, t.share) = overlap_fit(base_index, new_ds, t.refine.T_base_new, fit_d);
     t.quality = verify(t.refine.T_base_new);
-    t.quality_init = verify(T_init);
+    t.quality_init = known_quality_init ? *known_quality_init : verify(T_init);
     return t;
   };
 
-  auto run = [&](const Eigen::Isometry3d& T_init) {
+  // known_quality_init: the seed's score when the screening already computed it.
+  auto run = [&](const Eigen::Isometry3d& T_init, std::optional<double> known_quality_init = std::nullopt) {
     const auto t_trial = std::chrono::steady_clock::now();
-    Trial t = run_trial(T_init);
+    Trial t = run_trial(T_init, known_quality_init);
     t.time_ms = ms_since(t_trial);
     return t;
   };
@@ -209,8 +210,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   std::stable_sort(order.begin(), order.end());
   if (config.refine_hypotheses > 0 && order.size() > static_cast<std::size_t>(config.refine_hypotheses))
     order.resize(static_cast<std::size_t>(config.refine_hypotheses));
-  for (const auto& [neg_q, k] : order) trials.push_back(run(result.slide.hypotheses[k].T_base_new));
-  result.hypotheses_screened = result.slide.hypotheses.size();
+  for (const auto& [neg_q, k] : order) trials.push_back(run(result.slide.hypotheses[k].T_base_new, -neg_q));
   if (trials.size() == n_priors) trials.push_back(run(result.T_base_new_slide));
   std::size_t best = 0;
   // A later hypothesis must verify clearly better (by 0.02): trials that reach the same alignment keep

@@ -83,7 +83,6 @@ struct FusionResult {
   Eigen::Vector3d base_axis_direction = Eigen::Vector3d::UnitX();
   std::size_t overlap_base_points = 0, overlap_new_points = 0;
   std::size_t hypotheses_tried = 0;   ///< slide hypotheses and priors refined and verified
-  std::size_t hypotheses_screened = 0;  ///< slide hypotheses scored before refinement (tried <= screened + priors)
   std::size_t hypothesis_chosen = 0;  ///< index into `trials` of the one kept
   bool prior_chosen = false;          ///< the kept hypothesis is one of the priors
   std::vector<FusionTrial> trials;

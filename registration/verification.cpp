@@ -7,6 +7,32 @@
 
 namespace slidemap {
 
+namespace {
+
+/// The PCA plane of the points `nn` of `cloud`: their mean, the unit normal (smallest eigenvector) and
+/// the RMS distance of the points from the plane.
+struct LocalPlane {
+  Eigen::Vector3d mean, normal;
+  double rms = 0.0;
+};
+LocalPlane local_plane(const PointCloud& cloud, const std::vector<Neighbor>& nn) {
+  LocalPlane plane;
+  plane.mean = Eigen::Vector3d::Zero();
+  for (const auto& q : nn) plane.mean += cloud.points[q.index].cast<double>();
+  plane.mean /= double(nn.size());
+  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+  for (const auto& q : nn) {
+    const Eigen::Vector3d d = cloud.points[q.index].cast<double>() - plane.mean;
+    C += d * d.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
+  plane.normal = es.eigenvectors().col(0);
+  plane.rms = std::sqrt(std::max(es.eigenvalues()(0), 0.0) / double(nn.size()));
+  return plane;
+}
+
+}  // namespace
+
 double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
                          const Eigen::Isometry3d& T, double c) {
   if (sample.empty()) return 0.0;
@@ -16,16 +42,8 @@ double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const st
     const auto nn = index.knn(p, 10);
     double r2 = c * c;
     if (nn.size() >= 5 && nn.front().squared_distance_m2 <= 9.0 * c * c) {
-      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-      for (const auto& n : nn) mean += base.points[n.index].cast<double>();
-      mean /= double(nn.size());
-      Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
-      for (const auto& n : nn) {
-        const Eigen::Vector3d d = base.points[n.index].cast<double>() - mean;
-        C += d * d.transpose();
-      }
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
-      const double r = es.eigenvectors().col(0).dot(p - mean);
+      const LocalPlane plane = local_plane(base, nn);
+      const double r = plane.normal.dot(p - plane.mean);
       r2 = std::min(r * r, c * c);
     }
     cost += r2;
@@ -37,17 +55,7 @@ double surface_noise(const KnnIndex& index, const PointCloud& cloud, std::size_t
   std::vector<double> rms;
   for (const auto& pf : verification_sample(cloud, n)) {
     const auto nn = index.knn(pf.cast<double>(), 10);
-    if (nn.size() < 5) continue;
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (const auto& q : nn) mean += cloud.points[q.index].cast<double>();
-    mean /= double(nn.size());
-    Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
-    for (const auto& q : nn) {
-      const Eigen::Vector3d d = cloud.points[q.index].cast<double>() - mean;
-      C += d * d.transpose();
-    }
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
-    rms.push_back(std::sqrt(std::max(es.eigenvalues()(0), 0.0) / double(nn.size())));
+    if (nn.size() >= 5) rms.push_back(local_plane(cloud, nn).rms);
   }
   if (rms.empty()) return 0.0;
   std::nth_element(rms.begin(), rms.begin() + static_cast<std::ptrdiff_t>(rms.size() / 2), rms.end());

@@ -39,50 +39,14 @@ import textwrap
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from plot_topdown import read_kitti, read_pcd_xyz  # noqa: E402  (one PCD/KITTI reader for the scripts)
+
 METHODS = ["projection", "pca", "spline", "slices", "hough", "walls", "cylinder", "features"]
 
 
 # ---------------------------------------------------------------------------------------------------
 # Inputs
-
-def read_pcd_xyz(path):
-    """x y z of a binary or ascii PCD with F4 fields (what `slidemap simulate` writes)."""
-    with open(path, "rb") as f:
-        header = {}
-        while True:
-            line = f.readline()
-            if not line:
-                raise ValueError(f"{path}: no DATA line")
-            text = line.decode("ascii", "replace").strip()
-            if not text or text.startswith("#"):
-                continue
-            key, _, value = text.partition(" ")
-            header[key] = value.split()
-            if key == "DATA":
-                break
-        fields = header["FIELDS"]
-        sizes = [int(s) for s in header["SIZE"]]
-        n = int(header["POINTS"][0])
-        if header["DATA"][0] == "binary":
-            if any(t != "F" for t in header["TYPE"]) or any(s != 4 for s in sizes):
-                raise ValueError(f"{path}: only F4 fields supported")
-            data = np.frombuffer(f.read(n * 4 * len(fields)), dtype="<f4").reshape(n, len(fields))
-        elif header["DATA"][0] == "ascii":
-            data = np.loadtxt(f, ndmin=2)
-        else:
-            raise ValueError(f"{path}: DATA {header['DATA'][0]} not supported")
-    idx = [fields.index(c) for c in ("x", "y", "z")]
-    return data[:, idx].astype(np.float64)
-
-
-def read_kitti(path):
-    poses = []
-    for r in np.loadtxt(path, ndmin=2):
-        T = np.eye(4)
-        T[:3, :4] = r.reshape(3, 4)
-        poses.append(T)
-    return poses
-
 
 def read_centerlines(path):
     lines = {}

@@ -119,6 +119,15 @@ Scene box_corridor() {
               [](double u) { return rect_section(2.0, 2.5, u); }, 20.0, 9.0, 0.05, 0.0);
 }
 
+/// Appends the side corridor's points to `sc`, marked as side-branch points.
+void append_side(Scene& sc, const Scene& side, std::vector<char>* is_side) {
+  for (std::size_t i = 0; i < side.cloud.size(); ++i) {
+    sc.cloud.points.push_back(side.cloud.points[i]);
+    sc.cloud.intensity.push_back(side.cloud.intensity[i]);
+    is_side->push_back(1);
+  }
+}
+
 /// A straight box corridor along x (24 m) with a side corridor leaving at x = 12 towards +y (8 m).
 /// Points of the main corridor's wall inside the side opening are removed.
 Scene t_junction(std::vector<char>* is_side) {
@@ -134,12 +143,8 @@ Scene t_junction(std::vector<char>* is_side) {
   is_side->assign(sc.cloud.size(), 0);
   Scene side = tube([w](double s) { return Eigen::Vector3d(12.0, w / 2 + s, 0); },
                     [&](double u) { return rect_section(w, h, u); }, 8.0, 2 * (w + h), step, 0.0);
-  for (std::size_t i = 0; i < side.cloud.size(); ++i) {
-    // The side corridor's walls start at the main corridor's wall; its floor and ceiling too.
-    sc.cloud.points.push_back(side.cloud.points[i]);
-    sc.cloud.intensity.push_back(side.cloud.intensity[i]);
-    is_side->push_back(1);
-  }
+  // The side corridor's walls start at the main corridor's wall; its floor and ceiling too.
+  append_side(sc, side, is_side);
   sc.truth = main.truth;
   return sc;
 }
@@ -163,11 +168,7 @@ Scene t_junction_behind_sensor(std::vector<char>* is_side) {
   is_side->assign(sc.cloud.size(), 0);
   Scene side = tube([&](double s) { return Eigen::Vector3d(xj, w / 2 + s, 0); },
                     [&](double u) { return rect_section(w, h, u); }, 8.0, 2 * (w + h), step, 0.0);
-  for (std::size_t i = 0; i < side.cloud.size(); ++i) {
-    sc.cloud.points.push_back(side.cloud.points[i]);
-    sc.cloud.intensity.push_back(side.cloud.intensity[i]);
-    is_side->push_back(1);
-  }
+  append_side(sc, side, is_side);
   sc.truth = main.truth;
   return sc;
 }
