@@ -102,13 +102,16 @@ Command add_register_command(CLI::App& root) {
             out["base"] = opt->base;
             out["new"] = opt->cloud_new;
             out["transform"] = matrix_json(r.T_base_new);
-            json times = {{"load", load_ms}, {"axis", r.axis_ms}};
+            json times = {{"load", load_ms}, {"thin", r.thin_ms}, {"axis", r.axis_ms},
+                          {"axis_prepare", r.axis_timings.prepare_ms}, {"axis_detect", r.axis_timings.detect_ms},
+                          {"axis_assess", r.axis_timings.assess_ms}};
             if (r.slide) {
               const auto& s = *r.slide;
               times["images"] = s.images_ms;
               times["compare"] = s.compare_ms;
               times["extract"] = s.extract_ms;
               times["verify"] = s.verify_ms;
+              if (method == PairMethod::Fusion || method == PairMethod::FusionNdt) times["refine"] = r.refine_ms;
               json thetas = json::array();
               if (!s.hypotheses.empty())
                 for (double t : s.hypotheses.front().theta_rad) thetas.push_back(t);

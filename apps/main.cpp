@@ -9,7 +9,18 @@
 #include "geometry/error.hpp"
 #include "slidemap_version.hpp"
 
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
+
 int main(int argc, char** argv) {
+#ifdef __GLIBC__
+  // Large buffers (point arrays, sort keys, search trees) come from the heap and are reused, instead of
+  // glibc's default of a fresh mmap per buffer over 128 KiB: on this project's VMs every such buffer
+  // paid its page faults again (a 150k-point voxel grid: 16 -> 3.5 ms; see docs/benchmarks.md).
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+#endif
   using namespace slidemap::app;
   CLI::App root{"slidemap: map tunnels from 3D laser scans by slide image registration"};
   root.set_version_flag("--version", std::string("slidemap ") + SLIDEMAP_VERSION);

@@ -20,15 +20,37 @@ const char* method_name(PairMethod m) {
   return "unknown";
 }
 
-AxisResult detect_pair_axis(const PointCloud& cloud, const PairConfig& config) {
+namespace {
+/// The thinned scan, or nothing when thinning is off or merges no points.
+std::optional<PointCloud> thinned(const PointCloud& cloud, const PairConfig& config) {
+  double v = config.thin_voxel_m;
+  if (v <= 0) v = config.fusion.slide.images.blur_min_m > 0 ? config.fusion.slide.images.blur_min_m : 0.01;
+  if (!config.thin || cloud.size() < 2) return std::nullopt;
+  PointCloud thin = voxel_downsample(cloud, {v, VoxelMode::Centroid});
+  if (thin.size() == cloud.size()) return std::nullopt;
+  return thin;
+}
+
+AxisResult detect_thinned_axis(const PointCloud& thinned, const PairConfig& config) {
   AxisConfig axis = config.axis;
   AxisAssessConfig assess = axis.slices.assess;
   assess.gravity = config.gravity;
   axis.set_assess(assess);
-  return detect_axis(cloud, config.axis_method, axis);
+  return detect_axis(thinned, config.axis_method, axis);
+}
+}  // namespace
+
+PointCloud thin_scan(const PointCloud& cloud, const PairConfig& config) {
+  auto thin = thinned(cloud, config);
+  return thin ? std::move(*thin) : cloud;
 }
 
-PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, PairMethod method, const PairConfig& config,
+AxisResult detect_pair_axis(const PointCloud& cloud, const PairConfig& config) {
+  const auto thin = thinned(cloud, config);
+  return detect_thinned_axis(thin ? *thin : cloud, config);
+}
+
+PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, PairMethod method, const PairConfig& config,
                          const std::optional<Eigen::Isometry3d>& init, const AxisResult* base_axis,
                          const AxisResult* new_axis) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -38,9 +60,9 @@ PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, Pa
   if (method == PairMethod::Icp) {
     // The thesis's baseline: ICP on the whole scans from the initial guess (identity without one).
     double voxel = config.icp_voxel_m;
-    if (voxel <= 0) voxel = std::max(2.0 * median_point_spacing(base), 0.02);
-    const PointCloud b = voxel_downsample(base, {voxel, VoxelMode::Centroid});
-    const PointCloud n = voxel_downsample(cloud_new, {voxel, VoxelMode::Centroid});
+    if (voxel <= 0) voxel = std::max(2.0 * median_point_spacing(base_in), 0.02);
+    const PointCloud b = voxel_downsample(base_in, {voxel, VoxelMode::Centroid});
+    const PointCloud n = voxel_downsample(new_in, {voxel, VoxelMode::Centroid});
     IcpResult icp = align_icp(b, n, init.value_or(Eigen::Isometry3d::Identity()), config.fusion.icp);
     r.T_base_new = icp.T_base_new;
     r.registered = icp.status != "too_few_correspondences";
@@ -50,10 +72,23 @@ PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, Pa
     r.total_ms = ms_since(t0);
     return r;
   }
+  // Every stage below sees the thinned scans (precomputed axes were detected on them too).
+  const auto tt = std::chrono::steady_clock::now();
+  const std::optional<PointCloud> base_thin = thinned(base_in, config), new_thin = thinned(new_in, config);
+  const PointCloud& base = base_thin ? *base_thin : base_in;
+  const PointCloud& cloud_new = new_thin ? *new_thin : new_in;
+  r.thin_ms = ms_since(tt);
   const auto ta = std::chrono::steady_clock::now();
-  r.base_axis = base_axis ? *base_axis : detect_pair_axis(base, config);
-  r.new_axis = new_axis ? *new_axis : detect_pair_axis(cloud_new, config);
+  r.base_axis = base_axis ? *base_axis : detect_thinned_axis(base, config);
+  r.new_axis = new_axis ? *new_axis : detect_thinned_axis(cloud_new, config);
   r.axis_ms = ms_since(ta);
+  for (const auto& [given, a] : {std::pair{base_axis, &r.base_axis}, std::pair{new_axis, &r.new_axis}}) {
+    if (given) continue;
+    r.axis_timings.prepare_ms += a->timings.prepare_ms;
+    r.axis_timings.detect_ms += a->timings.detect_ms;
+    r.axis_timings.assess_ms += a->timings.assess_ms;
+    r.axis_timings.total_ms += a->timings.total_ms;
+  }
   if (method == PairMethod::Slide) {
     SlideRegistrationConfig sc = config.fusion.slide;
     SlideRegistrationResult s = register_slide(base, r.base_axis, cloud_new, r.new_axis, sc);
@@ -78,6 +113,7 @@ PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, Pa
       r.hypothesis_chosen = f.hypothesis_chosen;
       r.prior_chosen = f.prior_chosen;
       r.trials = f.trials;
+      r.refine_ms = f.refine_ms;
       if (f.refine.iterations > 0) {
         r.refine = f.refine;
         r.degeneracy = f.degeneracy;
@@ -95,7 +131,7 @@ PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, Pa
       PairConfig icp_config = config;
       if (icp_config.icp_voxel_m <= 0 && r.base_axis.tunnel_radius_m > 0)
         icp_config.icp_voxel_m = refinement_voxel(r.base_axis.point_spacing_m, r.base_axis.tunnel_radius_m);
-      PairResult icp = register_pair(base, cloud_new, PairMethod::Icp, icp_config, init);
+      PairResult icp = register_pair(base_in, new_in, PairMethod::Icp, icp_config, init);
       // A scan the axis assessment rejected (too few closed cross-sections: a drift with side openings,
       // a short view) still has its centreline; fusion on it is one more answer, and the full-resolution
       // fit chooses between it and the ICP fallback.

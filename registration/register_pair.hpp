@@ -30,6 +30,13 @@ struct PairConfig {
   /// Fusion, when an axis was rejected by the tunnel assessment but a centreline exists: also run fusion
   /// on it and keep it when it fits better than the ICP fallback (status "weak_axis").
   bool weak_axis_fallback = true;
+  /// Scans denser than the finest scale any stage resolves are thinned to a voxel grid of this size
+  /// (centroids) before the axis, slide images and verification: closer points carry the scanner's
+  /// noise, not the surface (a raw 150k-point scan has 4 mm median spacing against 5 mm noise, and its
+  /// 10-point planes are then noise). 0 = derived: the slide images' finest blur (blur_min_m, 1 cm).
+  /// ICP alone is not affected (it has its own grid).
+  bool thin = true;
+  double thin_voxel_m = 0.0;
 };
 
 struct PairResult {
@@ -49,16 +56,24 @@ struct PairResult {
   bool prior_chosen = false;           ///< fusion: the initial guess verified better than every slide hypothesis
   std::vector<FusionTrial> trials;     ///< fusion: every hypothesis tried (priors first), as verified
   double axis_ms = 0.0, total_ms = 0.0;
+  double thin_ms = 0.0;      ///< thinning both scans (thin_scan)
+  AxisTimings axis_timings;  ///< summed over the scans whose axis was detected here (none when passed in)
+  double refine_ms = 0.0;    ///< fusion: overlap, refinement and verification of every hypothesis
 };
 
 /// Registers `cloud_new` to `base`. Precomputed axes may be passed (mapping detects each scan's axis
-/// once); otherwise they are detected here. `init` seeds ICP; fusion refines and verifies it as one
+/// once, with detect_pair_axis on the same clouds); otherwise they are detected here. `init` seeds ICP; fusion refines and verifies it as one
 /// more hypothesis beside the slide image ones (odometry or a mapping prediction); slide ignores it.
 PairResult register_pair(const PointCloud& base, const PointCloud& cloud_new, PairMethod method, const PairConfig& config,
                          const std::optional<Eigen::Isometry3d>& init = std::nullopt,
                          const AxisResult* base_axis = nullptr, const AxisResult* new_axis = nullptr);
 
-/// The axis of a scan with the pair configuration's detector and gravity.
+/// The scan as the pair stages see it: thinned to `thin_voxel_m` when that merges any points, else the
+/// scan itself (same points, same order).
+PointCloud thin_scan(const PointCloud& cloud, const PairConfig& config);
+
+/// The axis of a scan with the pair configuration's detector and gravity, on thin_scan(cloud) (its
+/// side-branch mask is per point of the thinned scan; register_pair thins alike).
 AxisResult detect_pair_axis(const PointCloud& cloud, const PairConfig& config);
 
 }  // namespace slidemap

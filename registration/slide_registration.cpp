@@ -109,7 +109,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   result.base_axis_used = base_images.axis;
   result.new_axis_used = chosen->axis;
   result.images_ms = base_images.build_ms + forward.build_ms + backward.build_ms;
-  result.compare_ms = best.compare_ms;
+  result.compare_ms = best.compare_ms + other_match.compare_ms;  // both orientations
   result.match = best;
   if (!best.found) {
     result.status = SlideStatus::too_little_overlap;

@@ -511,3 +511,48 @@ TEST(SimulatedMine, RejectedAxisStillRegistersWhenItFitsBetterThanIcp) {
     EXPECT_LT(e, 0.10) << "pair " << i << ": " << f.status;
   }
 }
+
+TEST(ThinScan, MergesOnlyPointsCloserThanTheFinestScale) {
+  // A 1 cm grid of points (the simulator's output) is the finest scale the stages resolve: left as it
+  // is, same points in the same order; exact copies of every point are merged back to one each.
+  PointCloud grid;
+  for (int i = 0; i < 40; ++i)
+    for (int j = 0; j < 30; ++j) grid.points.emplace_back(0.01f * i + 0.005f, 0.01f * j + 0.005f, 1.0f);
+  const PairConfig cfg;
+  const PointCloud same = thin_scan(grid, cfg);
+  ASSERT_EQ(same.size(), grid.size());
+  EXPECT_TRUE(same.points == grid.points);
+  PointCloud doubled = grid;
+  doubled.points.insert(doubled.points.end(), grid.points.begin(), grid.points.end());
+  EXPECT_EQ(thin_scan(doubled, cfg).size(), grid.size());
+  PairConfig off;
+  off.thin = false;
+  EXPECT_EQ(thin_scan(doubled, off).size(), doubled.size());
+}
+
+TEST(SimulatedTunnel, DenseJitteredScansRegisterLikeTheOriginals) {
+  // Each scan resampled to 150k points (random returns repeated, each copy with 5 mm of Gaussian
+  // jitter: a dense, noisy scanner; the bench's points-scaling run). The verification's 10-point planes
+  // then span a few millimetres of noise: before the scans were thinned to the finest scale the stages
+  // resolve, slide chose a 180-degree-reversed hypothesis on this pair (3.0 m off).
+  const SimulatedRun sim = simulate_run("tunnel", "--scans 6 --seed 1");
+  ASSERT_EQ(sim.T_world.size(), 6u);
+  auto [base, nw, truth] = sim.pair(0);
+  auto densify = [](const PointCloud& c, std::uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<float> jitter(0.0f, 0.005f);
+    std::uniform_int_distribution<std::size_t> pick(0, c.size() - 1);
+    PointCloud out = c;
+    out.intensity.clear();
+    while (out.points.size() < 150000) out.points.push_back(c.points[pick(rng)] + Eigen::Vector3f(jitter(rng), jitter(rng), jitter(rng)));
+    return out;
+  };
+  const PointCloud dense_base = densify(base, 1), dense_new = densify(nw, 2);
+  const PairConfig cfg;
+  const PairResult s = register_pair(dense_base, dense_new, PairMethod::Slide, cfg);
+  const PairResult f = register_pair(dense_base, dense_new, PairMethod::Fusion, cfg);
+  const double es = mean_point_error(nw, s.T_base_new, truth), ef = mean_point_error(nw, f.T_base_new, truth);
+  std::printf("dense pair: slide %.3f m, fusion %.3f m (%s)\n", es, ef, f.status.c_str());
+  EXPECT_LT(es, 0.30);
+  EXPECT_LT(ef, 0.10);
+}
