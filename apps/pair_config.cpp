@@ -127,6 +127,7 @@ const std::map<std::string, Entry>& entries() {
       SM_INT("slide.max_hypotheses", fusion.slide.max_hypotheses, 0, 1000),
       SM_BOOL("slide.verify", fusion.slide.verify),
       SM_BOOL("fusion.weak_axis_fallback", weak_axis_fallback),
+      SM_NUM("fusion.min_fit", min_fit),
       SM_BOOL("scan.thin", thin),
       SM_NUM("scan.thin_voxel_m", thin_voxel_m),
       SM_ENUM("icp.method", fusion.icp.method, kIcpMethod),

@@ -25,7 +25,9 @@ EdgeRecord record_from(const PairResult& r, std::size_t base, std::size_t scan, 
   e.method = method_name(r.method);
   e.status = r.status;
   e.message = r.message;
-  e.registered = r.registered;
+  // A poor fit is still an answer here: the chain weighs every edge by its verification quality
+  // (trust, MapConfig::min_quality) and uses an untrusted one when nothing better registered.
+  e.registered = r.registered || r.status == "poor_fit";
   e.T_base_scan = r.T_base_new;
   if (r.slide) e.confidence = r.slide->match.confidence;
   if (r.method == PairMethod::Icp) e.quality = r.refine ? r.refine->fitness : 0.0;

@@ -2,6 +2,7 @@
 #include "registration/register_pair.hpp"
 
 #include <chrono>
+#include <cmath>
 
 #include "geometry/error.hpp"
 #include "geometry/stopwatch.hpp"
@@ -135,6 +136,21 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
       // A scan the axis assessment rejected (too few closed cross-sections: a drift with side openings,
       // a short view) still has its centreline; fusion on it is one more answer, and the full-resolution
       // fit chooses between it and the ICP fallback.
+      // The fit of an answer at full resolution, as the fusion verifies its hypotheses.
+      std::optional<KnnIndex> index;
+      std::vector<Eigen::Vector3f> sample;
+      double c = 0.0;
+      auto fit_of = [&](const Eigen::Isometry3d& T) {
+        if (!index) {
+          index.emplace(base.points);
+          sample = verification_sample(cloud_new);
+          const double spacing = r.base_axis.point_spacing_m;
+          const double radius = r.base_axis.tunnel_radius_m > 0 ? r.base_axis.tunnel_radius_m : 1.0;
+          c = verification_scale(spacing, surface_noise(*index, base), refinement_voxel(spacing, radius));
+        }
+        return plane_fit_quality(*index, base, sample, T, c);
+      };
+      const double q_icp = icp.registered && !base.empty() && !cloud_new.empty() ? fit_of(icp.T_base_new) : 0.0;
       const bool weak = r.status == "no_axis" && config.weak_axis_fallback && r.base_axis.axis.size() >= 2 &&
                         r.new_axis.axis.size() >= 2;
       if (weak) {
@@ -142,13 +158,7 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
         b.status = n.status = AxisStatus::ok;
         FusionResult f = register_fusion(base, b, cloud_new, n, fc, priors);
         if (f.registered()) {
-          const KnnIndex index(base.points);
-          const auto sample = verification_sample(cloud_new);
-          const double spacing = r.base_axis.point_spacing_m;
-          const double radius = r.base_axis.tunnel_radius_m > 0 ? r.base_axis.tunnel_radius_m : 1.0;
-          const double c = verification_scale(spacing, surface_noise(index, base), refinement_voxel(spacing, radius));
-          const double q_fusion = plane_fit_quality(index, base, sample, f.T_base_new, c);
-          const double q_icp = plane_fit_quality(index, base, sample, icp.T_base_new, c);
+          const double q_fusion = fit_of(f.T_base_new);
           if (q_fusion > q_icp) {
             take(std::move(f));
             r.verification_quality = q_fusion;
@@ -162,10 +172,25 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
       }
       r.T_base_new = icp.T_base_new;
       r.registered = icp.registered;
+      r.verification_quality = q_icp;
       r.message = "slide images failed (" + why + "); fell back to ICP from " + (init ? "the initial guess" : "identity");
       r.status = "icp_fallback";
       r.refine = icp.refine;
       r.degeneracy = icp.degeneracy;
+      if (r.registered && q_icp < config.min_fit) {
+        r.registered = false;
+        r.status = "poor_fit";
+        r.message += ", which fits only " + std::to_string(static_cast<int>(std::lround(100.0 * q_icp))) +
+                     "% of the new scan (verification quality below " + std::to_string(config.min_fit) +
+                     "); the transform is the best found, not trusted";
+      }
+    } else if (r.verification_quality < config.min_fit) {
+      r.registered = false;
+      r.status = "poor_fit";
+      r.message = "only " + std::to_string(static_cast<int>(std::lround(100.0 * r.verification_quality))) +
+                  "% of the new scan fits the base after fusion (verification quality below " +
+                  std::to_string(config.min_fit) +
+                  "): too little overlap, or no alignment found; the transform is the best found, not trusted";
     }
   }
   r.total_ms = ms_since(t0);

@@ -35,6 +35,12 @@ struct PairConfig {
   /// noise, not the surface (a raw 150k-point scan has 4 mm median spacing against 5 mm noise, and its
   /// 10-point planes are then noise). 0 = derived: the slide images' finest blur (blur_min_m, 1 cm).
   /// ICP alone is not affected (it has its own grid).
+  /// Fusion answers whose verification quality (registration/verification.hpp) is below this are
+  /// returned unregistered (status "poor_fit", the transform kept as the best found): too little of the
+  /// new scan lies on the base's surfaces to trust them. On the 66 simulated pairs (tunnel, hall, mine)
+  /// every pair that registered under 10 cm verified at 0.53 or more; the tunnel's turnaround pair (under
+  /// 4 % shared points) at 0.28 and a mine pair 3.5 m off at 0.15. 0 = off.
+  double min_fit = 0.4;
   bool thin = true;
   double thin_voxel_m = 0.0;
 };
