@@ -82,6 +82,7 @@ const EnumNames<RobustLoss> kLoss{{{RobustLoss::None, "none"}, {RobustLoss::Hube
 const EnumNames<OverlapMode> kOverlap{{{OverlapMode::None, "none"},
                                        {OverlapMode::ThesisSigma, "thesis_sigma"},
                                        {OverlapMode::AxisRange, "axis_range"}}};
+const EnumNames<FitWeighting> kFitWeighting{{{FitWeighting::Points, "points"}, {FitWeighting::Area, "area"}}};
 
 #define SM_NUM(key, field) \
   {key, {[](const PairConfig& c) { return json(c.field); }, [](PairConfig& c, const json& v) { c.field = as_nonneg(v); }}}
@@ -148,6 +149,7 @@ const std::map<std::string, Entry>& entries() {
       SM_NUM("fusion.refine_voxel_m", fusion.refine_voxel_m),
       SM_NUM("fusion.max_correction_m", fusion.max_correction_m),
       SM_INT("fusion.refine_hypotheses", fusion.refine_hypotheses, 0, 1000),
+      SM_ENUM("fusion.verification_weighting", fusion.verification_weighting, kFitWeighting),
       SM_NUM("degeneracy.weak_ratio", fusion.degeneracy.weak_ratio),
   };
   return table;

@@ -127,7 +127,9 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   const std::vector<Eigen::Vector3f> sample = verification_sample(cloud_new);
   const double plane_c = verification_scale(spacing, surface_noise(base_full_index, base), voxel);
   // The verification score of an alignment: the new scan's point-to-plane fit to the base.
-  auto verify = [&](const Eigen::Isometry3d& T) { return plane_fit_quality(base_full_index, base, sample, T, plane_c); };
+  auto verify = [&](const Eigen::Isometry3d& T) {
+    return plane_fit_quality(base_full_index, base, sample, T, plane_c, config.verification_weighting);
+  };
 
   struct Trial {
     Eigen::Isometry3d T_init;

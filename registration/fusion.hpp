@@ -12,6 +12,7 @@
 #include "registration/icp.hpp"
 #include "registration/ndt.hpp"
 #include "registration/slide_registration.hpp"
+#include "registration/verification.hpp"
 
 namespace slidemap {
 
@@ -55,8 +56,15 @@ struct FusionConfig {
   double max_correction_m = 0.0;
   /// Slide hypotheses refined, the best by their fit before refinement (0 = all). Priors are always
   /// refined. On the simulated tunnel the true offset's seed ranks first or second by that fit on every
-  /// registrable pair, and a wrong hypothesis costs a full refinement (it runs to the iteration cap).
-  int refine_hypotheses = 3;
+  /// registrable pair, but on the hall the true seeds of pairs 3, 9 and 19 are 42-97 cm off and rank
+  /// 3rd-5th (their fit at the 3 cm scale is 0.01-0.07, noise). Refining all 8 costs about 1 s more
+  /// per hall pair (a wrong hypothesis runs to the iteration cap); with area weighting, hall pairs
+  /// under 10 cm 17 -> 19 of 22, tunnel and mine unchanged.
+  int refine_hypotheses = 0;
+  /// How the verification averages the fit over the new scan's sample (see plane_fit_quality). Area:
+  /// the simulated hall's fusion pairs under 10 cm 15 -> 17 of 22 with 3 refined hypotheses (tunnel
+  /// 21, mine 20, unchanged); Points lets an alignment that puts the two sensors together win.
+  FitWeighting verification_weighting = FitWeighting::Area;
   DegeneracyConfig degeneracy;
 };
 

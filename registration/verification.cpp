@@ -34,10 +34,15 @@ LocalPlane local_plane(const PointCloud& cloud, const std::vector<Neighbor>& nn)
 }  // namespace
 
 double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
-                         const Eigen::Isometry3d& T, double c) {
+                         const Eigen::Isometry3d& T, double c, FitWeighting weighting) {
   if (sample.empty()) return 0.0;
-  double cost = 0.0;
+  double cost = 0.0, weight_sum = 0.0;
   for (const auto& pf : sample) {
+    double w = 1.0;
+    switch (weighting) {
+      case FitWeighting::Points: break;
+      case FitWeighting::Area: w = double(pf.squaredNorm()); break;  // the new sensor is the frame origin
+    }
     const Eigen::Vector3d p = T * pf.cast<double>();
     const auto nn = index.knn(p, 10);
     double r2 = c * c;
@@ -46,9 +51,10 @@ double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const st
       const double r = plane.normal.dot(p - plane.mean);
       r2 = std::min(r * r, c * c);
     }
-    cost += r2;
+    cost += w * r2;
+    weight_sum += w;
   }
-  return 1.0 - cost / (c * c * double(sample.size()));
+  return weight_sum > 0.0 ? 1.0 - cost / (c * c * weight_sum) : 0.0;
 }
 
 double surface_noise(const KnnIndex& index, const PointCloud& cloud, std::size_t n) {

@@ -12,11 +12,24 @@
 
 namespace slidemap {
 
+/// How plane_fit_quality averages its residuals over the sample (points in the new scan's frame, whose
+/// origin is the new sensor).
+enum class FitWeighting {
+  Points,  ///< every sample point alike: the near field dominates, as the scan's density ~ 1/range^2
+  Area,    ///< each point weighted by its squared range from the new sensor: a mean over the surface
+           ///< the scan saw rather than over its points (inverse sampling density)
+};
+
 /// For `sample` (new points) moved by T, the point-to-plane residual r against the base's local plane
 /// (PCA of its 10 nearest points), scored 1 - mean(min(r^2, c^2)) / c^2, in [0, 1]; a point without a
-/// base point within 3c costs c^2. `index` is built over `base.points`.
+/// base point within 3c costs c^2. `index` is built over `base.points`. With FitWeighting::Area the
+/// mean is weighted by each sample point's squared range from the new sensor: in a self-similar
+/// corridor an alignment that puts the two sensors together lays the dense, accurate near fields on
+/// each other and fits the points better than the truth, whose new near field lands on the base's
+/// sparse, grazing far field; the far field's structure decides once it is weighted by the area it
+/// covers.
 double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
-                         const Eigen::Isometry3d& T, double c);
+                         const Eigen::Isometry3d& T, double c, FitWeighting weighting = FitWeighting::Points);
 
 /// The surface noise of a scan: the median, over about `n` of its points, of the RMS distance of the
 /// 10 nearest points from their PCA plane (m). `index` is built over `cloud.points`.
