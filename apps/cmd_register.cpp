@@ -132,6 +132,11 @@ Command add_register_command(CLI::App& root) {
                             {"new_axis_reversed", s.new_axis_reversed},
                             {"max_radius_m", s.max_radius_m},
                             {"transform", matrix_json(s.T_base_new)}};
+              json hyps = json::array();
+              for (const SlideHypothesis& h : s.hypotheses)
+                hyps.push_back({{"d_m", h.d_m}, {"selection", h.selection}, {"new_axis_reversed", h.new_axis_reversed},
+                                {"transform", matrix_json(h.T_base_new)}});
+              slide["hypotheses"] = hyps;
               if (opt->curve) slide["curve"] = {{"d_m", s.match.curve_d_m}, {"score", s.match.curve_score}};
               out["slide"] = slide;
               out["axes"] = {{"base", axis_json(r.base_axis)}, {"new", axis_json(r.new_axis)}};

@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "registration/slide_compare.hpp"
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -93,6 +95,60 @@ double image_difference(const std::vector<float>& a, const std::vector<float>& b
     }
   }
   return acc;
+}
+
+std::optional<Eigen::Vector2d> profile_offset(const std::vector<float>& a, const std::vector<float>& b, int rot, int rad,
+                                              int shift, double dr) {
+  shift %= rot;
+  if (shift < 0) shift += rot;
+  double ta = 0, tb = 0;
+  for (float v : a) ta += v;
+  for (float v : b) tb += v;
+  if (!(ta > 0) || !(tb > 0)) return std::nullopt;
+  // Rows as in the Profile metric: occupied when they hold a quarter of a uniform row's mass.
+  const double min_a = 0.25 * ta / rot, min_b = 0.25 * tb / rot;
+  std::vector<double> res, cth, sth;
+  for (int t = 0; t < rot; ++t) {
+    int ta_row = t - shift;
+    if (ta_row < 0) ta_row += rot;
+    const float* pa = a.data() + static_cast<std::size_t>(ta_row) * rad;
+    const float* pb = b.data() + static_cast<std::size_t>(t) * rad;
+    double ma = 0, mb = 0, ra = 0, rb = 0;
+    for (int r = 0; r < rad; ++r) ma += pa[r], mb += pb[r], ra += pa[r] * (r + 0.5), rb += pb[r] * (r + 0.5);
+    if (ma < min_a || mb < min_b) continue;
+    const double th = (t + 0.5) * 2 * M_PI / rot;
+    res.push_back((rb / mb - ra / ma) * dr);
+    cth.push_back(std::cos(th));
+    sth.push_back(std::sin(th));
+  }
+  if (static_cast<int>(res.size()) < rot / 4) return std::nullopt;
+  // Iteratively reweighted least squares, Tukey's biweight at 4.685 robust sigmas (MAD, at least two
+  // radial bins' worth at the start so the first pass does not reject real structure).
+  Eigen::Vector2d delta = Eigen::Vector2d::Zero();
+  std::vector<double> w(res.size(), 1.0), e(res.size());
+  for (int it = 0; it < 8; ++it) {
+    Eigen::Matrix2d A = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d rhs = Eigen::Vector2d::Zero();
+    for (std::size_t k = 0; k < res.size(); ++k) {
+      const Eigen::Vector2d u(cth[k], sth[k]);
+      A += w[k] * u * u.transpose();
+      rhs += w[k] * res[k] * u;
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(A);
+    if (!(es.eigenvalues()(0) > 0.1 * A.trace())) return std::nullopt;  // rows in one direction only
+    delta = A.ldlt().solve(rhs);
+    for (std::size_t k = 0; k < res.size(); ++k) e[k] = std::abs(res[k] - delta.dot(Eigen::Vector2d(cth[k], sth[k])));
+    std::vector<double> sorted = e;
+    std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
+    const double sigma = std::max(1.4826 * sorted[sorted.size() / 2], it == 0 ? 2.0 * dr : 0.1 * dr);
+    const double c = 4.685 * sigma;
+    for (std::size_t k = 0; k < res.size(); ++k) {
+      const double q = e[k] / c;
+      w[k] = q < 1 ? (1 - q * q) * (1 - q * q) : 0.0;
+    }
+  }
+  if (!delta.allFinite()) return std::nullopt;
+  return delta;
 }
 
 SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& nw, const SlideCompareConfig& config) {

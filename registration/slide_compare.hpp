@@ -5,7 +5,9 @@
 /// of m consecutive matched images summed together (the "compression"), since theta can vary along a
 /// curved axis (Figure III.9). The whole score curve over d is kept: it is figure data and it says how
 /// sure the match is.
+#include <Eigen/Core>
 #include <cstddef>
+#include <optional>
 #include <vector>
 
 #include "registration/slide_image.hpp"
@@ -93,5 +95,17 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
 /// `shift` rotates `a` by that many rotation bins first: a'[t] = a[t - shift].
 double image_difference(const std::vector<float>& a, const std::vector<float>& b, int rot_bins, int rad_bins,
                         SlideMetric metric, int shift = 0);
+
+/// The lateral offset between the axis points of two matched images (Algorithm 5's reference points
+/// assume the two axes pass through the same point of the cross-section; detected axes are off by
+/// centimetres to decimetres where the sections are partial). Per rotation bin t occupied in both,
+/// the hull profile (mean radius of the mass) gives rho_base(t) - rho_new(t - shift) = delta . u(theta_t)
+/// to first order, with u(theta) = (cos theta, sin theta) in the base image's (gravity_ref,
+/// tangent x gravity_ref) basis; delta is solved by least squares with Tukey weights (walls seen
+/// through openings are outliers). `radius_bin_m` converts bins to metres. Returns delta (m) in that
+/// basis: the new image's axis point lies at the base axis point + delta; nullopt when fewer than a
+/// quarter of the rows are comparable or the rows do not span two directions.
+std::optional<Eigen::Vector2d> profile_offset(const std::vector<float>& image_new, const std::vector<float>& image_base,
+                                              int rot_bins, int rad_bins, int shift, double radius_bin_m);
 
 }  // namespace slidemap

@@ -29,10 +29,26 @@ const char* status_name(SlideStatus s) {
 }
 
 Eigen::Isometry3d extract_slide_transform(const SlideImageSet& base, const SlideImageSet& nw, const SlideCandidate& match,
-                                          double r, std::size_t& pairs_used) {
+                                          double r, std::size_t& pairs_used, bool recentre, bool robust) {
   std::vector<Eigen::Vector3d> target, source;
   std::vector<double> weights;
+  const int rot = base.rot_bins, rad = base.rad_bins;
+  const std::size_t bins = static_cast<std::size_t>(rot) * rad;
   for (const ThetaGroup& g : match.groups) {
+    // The group's lateral offset between the two axes, from its summed images (as its theta was).
+    Eigen::Vector2d delta = Eigen::Vector2d::Zero();
+    if (recentre) {
+      std::vector<float> xs(bins, 0.0f), ys(bins, 0.0f);
+      for (std::size_t i = g.new_first; i <= g.new_last; ++i) {
+        const std::size_t bi = static_cast<std::size_t>(static_cast<long>(i) + match.offset);
+        if (bi >= base.images.size() || !nw.images[i].valid || !base.images[bi].valid) continue;
+        const std::vector<float>& hx = nw.images[i].at_level(base.images[bi].level);
+        const std::vector<float>& hy = base.images[bi].at_level(nw.images[i].level);
+        for (std::size_t b = 0; b < bins; ++b) xs[b] += hx[b], ys[b] += hy[b];
+      }
+      const int shift = static_cast<int>(std::lround(g.theta_rad * rot / (2 * M_PI)));
+      if (const auto off = profile_offset(xs, ys, rot, rad, shift, base.max_radius_m / rad)) delta = *off;
+    }
     for (std::size_t i = g.new_first; i <= g.new_last; ++i) {
       const std::size_t bi = static_cast<std::size_t>(static_cast<long>(i) + match.offset);
       if (bi >= base.images.size() || !nw.images[i].valid || !base.images[bi].valid) continue;
@@ -41,21 +57,50 @@ Eigen::Isometry3d extract_slide_transform(const SlideImageSet& base, const Slide
       if (s_base < 0 || s_base > base.axis.length()) continue;
       const AxisFrame fx = nw.axis.frame_at(s_new), fy = base.axis.frame_at(s_base);
       // Algorithm 5, lines 12-21: the axis point and the point at radius r along theta (0 for the new
-      // image, the matched roll for the base).
+      // image, the matched roll for the base); the base's axis point moved by the profiles' offset.
       const Eigen::Vector3d y_dir = std::cos(g.theta_rad) * fy.gravity_ref +
                                     std::sin(g.theta_rad) * fy.tangent.cross(fy.gravity_ref);
+      const Eigen::Vector3d y0 = fy.origin + delta.x() * fy.gravity_ref + delta.y() * fy.tangent.cross(fy.gravity_ref);
       const double w = std::min(nw.axis.confidence_at(s_new), base.axis.confidence_at(s_base));
       source.push_back(fx.origin);
-      target.push_back(fy.origin);
+      target.push_back(y0);
       source.push_back(fx.origin + r * fx.gravity_ref);
-      target.push_back(fy.origin + r * y_dir);
+      target.push_back(y0 + r * y_dir);
       weights.push_back(std::max(w, 1e-3));
       weights.push_back(std::max(w, 1e-3));
     }
   }
   pairs_used = source.size();
   if (source.size() < 4) throw Error("slide transform", "fewer than two matched images");
-  return fit_rigid_svd(target, source, weights);
+  if (!robust) return fit_rigid_svd(target, source, weights);
+  // The matched images do not all agree: detected axes hook where the sections are partial (the
+  // simulated tunnel: 13-17 degrees of pitch in the first 2 m in front of a nodding scanner) and a
+  // group's roll can flip there. A rigid transform cannot follow a hook, so the images that do not fit
+  // the rest are down-weighted: Tukey's biweight per image (its two reference pairs together) at 4.685
+  // robust sigmas (MAD of the image residuals, at least a box spacing).
+  Eigen::Isometry3d T = fit_rigid_svd(target, source, weights);
+  const std::size_t n_img = source.size() / 2;
+  std::vector<double> res(n_img), w(weights);
+  for (int it = 0; it < 10; ++it) {
+    for (std::size_t k = 0; k < n_img; ++k)
+      res[k] = std::max((T * source[2 * k] - target[2 * k]).norm(), (T * source[2 * k + 1] - target[2 * k + 1]).norm());
+    std::vector<double> sorted = res;
+    std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(n_img / 2), sorted.end());
+    const double c = 4.685 * std::max(1.4826 * sorted[n_img / 2], base.box_spacing_m);
+    std::size_t kept = 0;
+    for (std::size_t k = 0; k < n_img; ++k) {
+      const double q = res[k] / c, tukey = q < 1 ? (1 - q * q) * (1 - q * q) : 0.0;
+      w[2 * k] = weights[2 * k] * tukey, w[2 * k + 1] = weights[2 * k + 1] * tukey;
+      if (tukey > 0) ++kept;
+    }
+    if (kept < 2) break;
+    const Eigen::Isometry3d next = fit_rigid_svd(target, source, w);
+    const bool converged = (next.translation() - T.translation()).norm() < 1e-4 &&
+                           Eigen::AngleAxisd(next.linear().transpose() * T.linear()).angle() < 1e-5;
+    T = next;
+    if (converged) break;
+  }
+  return T;
 }
 
 SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult& base_axis, const PointCloud& cloud_new,
@@ -137,7 +182,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     std::size_t used = 0;
     try {
       SlideHypothesis h;
-      h.T_base_new = extract_slide_transform(base_images, *t.set, *t.c, r, used);
+      h.T_base_new = extract_slide_transform(base_images, *t.set, *t.c, r, used, config.recentre, config.robust_extraction);
       h.d_m = t.c->d_m;
       h.selection = t.c->selection;
       h.new_axis_reversed = t.reversed;

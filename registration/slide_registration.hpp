@@ -37,6 +37,14 @@ struct SlideRegistrationConfig {
   /// (verification.hpp) rather than by the d curve alone; the curve's own choice stays in `match`.
   /// Off reproduces the thesis's Algorithm 2 (the ablation); Fusion verifies after refinement instead.
   bool verify = true;
+  /// Algorithm 5 with the base's axis points moved, per theta group, by the lateral offset the two
+  /// groups' hull profiles show (profile_offset): the detected axes need not pass through the same
+  /// point of the section. Off (default) = the thesis's reference points: measured, it moves wrong
+  /// hypotheses onto the walls as well, and verification then prefers them (tunnel 86 -> 73 %).
+  bool recentre = false;
+  /// Algorithm 5's SVD with the matched images that disagree with the rest down-weighted (IRLS, Tukey):
+  /// detected axes hook where the sections are partial. Off = the plain weighted SVD of the thesis.
+  bool robust_extraction = true;
 };
 
 /// A transform hypothesis from one local minimum of the d curve (either axis orientation).
@@ -76,8 +84,10 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
 
 /// Algorithm 5: for each matched image pair, the axis point and a point at `reference_radius_m` along
 /// the image's theta direction (0 for the new image, the group's theta for the base), then the SVD fit.
-/// Returns the number of point pairs used in `pairs_used`.
+/// Returns the number of point pairs used in `pairs_used`. With `recentre`, each theta group's base axis
+/// points are moved by the group's profile_offset (slide_compare.hpp) first.
 Eigen::Isometry3d extract_slide_transform(const SlideImageSet& base, const SlideImageSet& images_new,
-                                          const SlideCandidate& match, double reference_radius_m, std::size_t& pairs_used);
+                                          const SlideCandidate& match, double reference_radius_m, std::size_t& pairs_used,
+                                          bool recentre = false, bool robust = true);
 
 }  // namespace slidemap
