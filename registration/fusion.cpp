@@ -264,7 +264,13 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     result.status = result.slide.status == SlideStatus::ambiguous && trials.size() < 2 ? "ambiguous" : "ok";
     if (result.status == "ambiguous") result.message = result.slide.message;
   }
-  result.verification_quality = result.refinement_accepted ? t.quality : t.quality_init;
+  // The answer's fit per point (the share of the new scan that fits), whatever weighting chose it: the
+  // area-weighted selection score runs lower on correct pairs (far, grazing points weigh most) and is
+  // comparable only between hypotheses of one pair; min_fit, the warnings and the mapper's trust are
+  // calibrated on the per-point share.
+  result.verification_quality = config.verification_weighting == FitWeighting::Points
+                                    ? (result.refinement_accepted ? t.quality : t.quality_init)
+                                    : plane_fit_quality(base_full_index, base, sample, result.T_base_new, plane_c);
   if (result.degeneracy.degenerate_along_axis && result.message.empty())
     result.message = "the refinement did not constrain translation along the axis: it rests on the slide image match";
   result.refine_ms = ms_since(t_refine);

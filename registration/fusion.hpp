@@ -94,7 +94,10 @@ struct FusionResult {
   std::size_t hypothesis_chosen = 0;  ///< index into `trials` of the one kept
   bool prior_chosen = false;          ///< the kept hypothesis is one of the priors
   std::vector<FusionTrial> trials;
-  double verification_quality = 0.0;  ///< the answer's point-to-plane verification score, in [0, 1]
+  /// The answer's point-to-plane verification score per point (FitWeighting::Points), in [0, 1]: the
+  /// share of the new scan that fits. The trials' qualities are the selection scores
+  /// (FusionConfig::verification_weighting), comparable only within the pair.
+  double verification_quality = 0.0;
   double overlap_rmse_slide_m = 0.0, overlap_rmse_refined_m = 0.0;  ///< fit of the overlap before/after
   double refine_ms = 0.0, total_ms = 0.0;
   bool registered() const { return slide.registered(); }

@@ -380,6 +380,8 @@ INSTANTIATE_TEST_SUITE_P(Methods, FusionRefine, ::testing::Values(RefineMethod::
 #include <fstream>
 #include <tuple>
 
+#include <unistd.h>
+
 #include "geometry/io/cloud_io.hpp"
 #include "geometry/io/poses.hpp"
 #include "registration/register_pair.hpp"
@@ -412,7 +414,8 @@ double mean_point_error(const PointCloud& cloud, const Eigen::Isometry3d& est, c
 }
 
 std::filesystem::path temp_dir(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() / ("slidemap_test_registration_" + name);
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("slidemap_test_registration_" + std::to_string(getpid())) / name;  // one per test process
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
