@@ -128,7 +128,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   const double plane_c = verification_scale(spacing, surface_noise(base_full_index, base), voxel);
   // The verification score of an alignment: the new scan's point-to-plane fit to the base.
   auto verify = [&](const Eigen::Isometry3d& T) {
-    return plane_fit_quality(base_full_index, base, sample, T, plane_c, config.verification_weighting);
+    return plane_fit_quality(base_full_index, base, sample, T, plane_c, config.verification);
   };
 
   struct Trial {
@@ -268,7 +268,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // area-weighted selection score runs lower on correct pairs (far, grazing points weigh most) and is
   // comparable only between hypotheses of one pair; min_fit, the warnings and the mapper's trust are
   // calibrated on the per-point share.
-  result.verification_quality = config.verification_weighting == FitWeighting::Points
+  result.verification_quality = config.verification.weighting == FitWeighting::Points
                                     ? (result.refinement_accepted ? t.quality : t.quality_init)
                                     : plane_fit_quality(base_full_index, base, sample, result.T_base_new, plane_c);
   if (result.degeneracy.degenerate_along_axis && result.message.empty())

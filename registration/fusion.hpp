@@ -61,10 +61,12 @@ struct FusionConfig {
   /// per hall pair (a wrong hypothesis runs to the iteration cap); with area weighting, hall pairs
   /// under 10 cm 17 -> 19 of 22, tunnel and mine unchanged.
   int refine_hypotheses = 0;
-  /// How the verification averages the fit over the new scan's sample (see plane_fit_quality). Area:
-  /// the simulated hall's fusion pairs under 10 cm 15 -> 17 of 22 with 3 refined hypotheses (tunnel
-  /// 21, mine 20, unchanged); Points lets an alignment that puts the two sensors together win.
-  FitWeighting verification_weighting = FitWeighting::Area;
+  /// How the verification judges the fit (see PlaneFitOptions). Area weighting: the simulated hall's
+  /// fusion pairs under 10 cm 15 -> 17 of 22 with 3 refined hypotheses (tunnel 21, mine 20, unchanged);
+  /// per point, an alignment that puts the two sensors together wins. Sparse-base hits on top (every
+  /// hypothesis refined, measured at 080d52b with the thesis's point error): hall 18 -> 19 of 22 under
+  /// 10 cm (pair 16 -> 17, 4.3 m -> 2 mm; mean 70.5 -> 51.1 cm), tunnel 21 and mine 20 unchanged.
+  PlaneFitOptions verification{FitWeighting::Area, true};
   DegeneracyConfig degeneracy;
 };
 
@@ -96,7 +98,7 @@ struct FusionResult {
   std::vector<FusionTrial> trials;
   /// The answer's point-to-plane verification score per point (FitWeighting::Points), in [0, 1]: the
   /// share of the new scan that fits. The trials' qualities are the selection scores
-  /// (FusionConfig::verification_weighting), comparable only within the pair.
+  /// (FusionConfig::verification), comparable only within the pair.
   double verification_quality = 0.0;
   double overlap_rmse_slide_m = 0.0, overlap_rmse_refined_m = 0.0;  ///< fit of the overlap before/after
   double refine_ms = 0.0, total_ms = 0.0;

@@ -34,19 +34,25 @@ LocalPlane local_plane(const PointCloud& cloud, const std::vector<Neighbor>& nn)
 }  // namespace
 
 double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
-                         const Eigen::Isometry3d& T, double c, FitWeighting weighting) {
+                         const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options) {
   if (sample.empty()) return 0.0;
   double cost = 0.0, weight_sum = 0.0;
   for (const auto& pf : sample) {
     double w = 1.0;
-    switch (weighting) {
+    switch (options.weighting) {
       case FitWeighting::Points: break;
       case FitWeighting::Area: w = double(pf.squaredNorm()); break;  // the new sensor is the frame origin
     }
     const Eigen::Vector3d p = T * pf.cast<double>();
     const auto nn = index.knn(p, 10);
     double r2 = c * c;
-    if (nn.size() >= 5 && nn.front().squared_distance_m2 <= 9.0 * c * c) {
+    bool hit = nn.size() >= 5 && nn.front().squared_distance_m2 <= 9.0 * c * c;
+    if (!hit && options.sparse_base_hits && nn.size() >= 5) {
+      // The base's local spacing: k points spread evenly over the disc of the k-th neighbour's radius.
+      const double spacing2 = nn.back().squared_distance_m2 / (double(nn.size()) / M_PI);
+      hit = nn.front().squared_distance_m2 <= spacing2;
+    }
+    if (hit) {
       const LocalPlane plane = local_plane(base, nn);
       const double r = plane.normal.dot(p - plane.mean);
       r2 = std::min(r * r, c * c);

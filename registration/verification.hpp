@@ -20,6 +20,19 @@ enum class FitWeighting {
            ///< the scan saw rather than over its points (inverse sampling density)
 };
 
+/// How plane_fit_quality judges a sample point. The defaults are the plain score (slide verification);
+/// fusion's verification uses both options.
+struct PlaneFitOptions {
+  FitWeighting weighting = FitWeighting::Points;
+  /// A point whose nearest base point is farther than 3c is a miss (cost c^2) unless the base is sampled
+  /// sparser than that around it: its nearest base point lies within the base's local spacing there
+  /// (the 10th neighbour's distance / sqrt(10 / pi), the spacing of points spread evenly over that
+  /// disc). Then it is judged by its residual to the plane of those neighbours. The base thins out far
+  /// from its sensor and at grazing incidence (dropouts), exactly where the truth puts the new scan's
+  /// dense near field; a gap in the base's sampling is no evidence against the alignment.
+  bool sparse_base_hits = false;
+};
+
 /// For `sample` (new points) moved by T, the point-to-plane residual r against the base's local plane
 /// (PCA of its 10 nearest points), scored 1 - mean(min(r^2, c^2)) / c^2, in [0, 1]; a point without a
 /// base point within 3c costs c^2. `index` is built over `base.points`. With FitWeighting::Area the
@@ -29,7 +42,7 @@ enum class FitWeighting {
 /// sparse, grazing far field; the far field's structure decides once it is weighted by the area it
 /// covers.
 double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
-                         const Eigen::Isometry3d& T, double c, FitWeighting weighting = FitWeighting::Points);
+                         const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options = {});
 
 /// The surface noise of a scan: the median, over about `n` of its points, of the RMS distance of the
 /// 10 nearest points from their PCA plane (m). `index` is built over `cloud.points`.

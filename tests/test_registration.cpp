@@ -319,6 +319,67 @@ TEST(SlideRegistration, NoAxisAndNoOverlapAreStatuses) {
   EXPECT_THROW(register_slide(base, straight_axis(10), base, straight_axis(10), cfg), Error);
 }
 
+// --- Verification --------------------------------------------------------------------------------
+
+#include "registration/verification.hpp"
+
+namespace {
+/// The plane z = 0 sampled on a square grid of `step` over [-1, 1]^2.
+PointCloud grid_plane(double step) {
+  PointCloud c;
+  const int n = static_cast<int>(std::lround(2.0 / step));
+  for (int i = 0; i <= n; ++i)
+    for (int j = 0; j <= n; ++j) c.points.emplace_back(float(-1 + i * step), float(-1 + j * step), 0.0f);
+  return c;
+}
+}  // namespace
+
+TEST(Verification, ScoresResidualsAnalytically) {
+  // A 1 cm grid; sample points at cell centres (0.71 cm from the grid, well inside 3c) lifted off the
+  // plane by h: the residual is h, so the score is 1 - min(h^2, c^2) / c^2.
+  const PointCloud base = grid_plane(0.01);
+  const KnnIndex index(base.points);
+  const double c = 0.02;
+  for (double h : {0.0, 0.01, 0.015, 0.05}) {
+    std::vector<Eigen::Vector3f> sample;
+    for (int i = -5; i < 5; ++i)
+      for (int j = -5; j < 5; ++j) sample.emplace_back(0.1f * i + 0.005f, 0.1f * j + 0.005f, float(h));
+    const double expected = h < 3 * c ? 1.0 - std::min(h * h, c * c) / (c * c) : 0.0;
+    EXPECT_NEAR(plane_fit_quality(index, base, sample, Eigen::Isometry3d::Identity(), c), expected, 1e-4) << h;
+  }
+  // Area weighting (each point by its squared range from the new sensor, the sample frame's origin):
+  // two points that land on the plane (at cell centres once moved by T) and two that miss it by 0.5 m.
+  // Per point 0.5; by area the fitting points' share of the squared ranges.
+  const std::vector<Eigen::Vector3f> sample = {{0.4f, 0, 0}, {-0.9f, 0, 0}, {-0.5f, 0, 0.5f}, {0.45f, 0, 0.5f}};
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() = Eigen::Vector3d(0.505, 0.005, 0);
+  const double w_fit = 0.4 * 0.4 + 0.9 * 0.9, w_miss = 0.5 * 0.5 * 2 + 0.45 * 0.45 + 0.5 * 0.5;
+  EXPECT_NEAR(plane_fit_quality(index, base, sample, T, c), 0.5, 1e-4);
+  EXPECT_NEAR(plane_fit_quality(index, base, sample, T, c, {FitWeighting::Area, false}), w_fit / (w_fit + w_miss), 1e-4);
+}
+
+TEST(Verification, SparseBaseIsNoEvidenceAgainstAnAlignment) {
+  // The base sampled at 10 cm (far from its sensor): sample points on its plane at cell centres lie
+  // 7 cm from the nearest base point, beyond 3c = 6 cm. Plain scoring calls them misses (score 0); with
+  // sparse_base_hits they are judged by their residual, 0 on the plane. Points 1 cm above the plane
+  // then score 1 - 0.25; points 7 cm off a 1 cm grid (dense base) still miss.
+  const PointCloud sparse = grid_plane(0.10);
+  const KnnIndex index(sparse.points);
+  const double c = 0.02;
+  for (double h : {0.0, 0.01}) {
+    std::vector<Eigen::Vector3f> sample;
+    for (int i = -5; i < 5; ++i)
+      for (int j = -5; j < 5; ++j) sample.emplace_back(0.1f * i + 0.05f, 0.1f * j + 0.05f, float(h));
+    const auto I = Eigen::Isometry3d::Identity();
+    EXPECT_NEAR(plane_fit_quality(index, sparse, sample, I, c), 0.0, 1e-9) << h;
+    EXPECT_NEAR(plane_fit_quality(index, sparse, sample, I, c, {FitWeighting::Points, true}), 1.0 - h * h / (c * c), 1e-4) << h;
+  }
+  const PointCloud dense = grid_plane(0.01);
+  const KnnIndex dense_index(dense.points);
+  const std::vector<Eigen::Vector3f> off = {{0.005f, 0.005f, 0.07f}, {-0.305f, 0.215f, 0.07f}};
+  EXPECT_NEAR(plane_fit_quality(dense_index, dense, off, Eigen::Isometry3d::Identity(), c, {FitWeighting::Points, true}), 0.0, 1e-9);
+}
+
 // --- NDT and Fusion -----------------------------------------------------------------------------
 
 #include "registration/fusion.hpp"
