@@ -60,9 +60,16 @@ std::vector<Neighbor> KnnIndex::knn(const Eigen::Vector3d& query, std::size_t k)
   std::vector<Neighbor> out;
   if (k == 0) return out;
   const Eigen::Vector3f q = query.cast<float>();
-  std::vector<std::size_t> idx(k);
-  std::vector<float> d2(k);
-  const std::size_t found = impl_->tree.knnSearch(q.data(), k, idx.data(), d2.data());
+  // Small k (every caller) on the stack: a query allocates only its answer.
+  constexpr std::size_t kStack = 32;
+  std::size_t idx_s[kStack];
+  float d2_s[kStack];
+  std::vector<std::size_t> idx_h;
+  std::vector<float> d2_h;
+  std::size_t* idx = idx_s;
+  float* d2 = d2_s;
+  if (k > kStack) idx_h.resize(k), d2_h.resize(k), idx = idx_h.data(), d2 = d2_h.data();
+  const std::size_t found = impl_->tree.knnSearch(q.data(), k, idx, d2);
   out.reserve(found);
   const auto& pts = *impl_->adaptor.points;
   for (std::size_t i = 0; i < found; ++i) out.push_back({idx[i], squared_distance(pts[idx[i]], query)});
@@ -72,7 +79,29 @@ std::vector<Neighbor> KnnIndex::knn(const Eigen::Vector3d& query, std::size_t k)
 
 Neighbor KnnIndex::nearest(const Eigen::Vector3d& query) const {
   if (size() == 0) throw Error("KnnIndex", "nearest() on an empty cloud");
-  return knn(query, 1).front();
+  const Eigen::Vector3f q = query.cast<float>();
+  std::size_t i = 0;
+  float d2 = 0;
+  impl_->tree.knnSearch(q.data(), 1, &i, &d2);
+  return {i, squared_distance((*impl_->adaptor.points)[i], query)};
+}
+
+std::optional<Neighbor> KnnIndex::nearest_within(const Eigen::Vector3d& query, double max_distance_m) const {
+  if (size() == 0 || !(max_distance_m >= 0.0)) return std::nullopt;
+  const Eigen::Vector3f q = query.cast<float>();
+  std::size_t i = 0;
+  float d2 = 0;
+  nanoflann::KNNResultSet<float, std::size_t, std::size_t> result(1);
+  result.init(&i, &d2);
+  // The search bound starts at the limit (widened for float rounding; the exact test is below in
+  // double) instead of infinity, so farther subtrees are never visited.
+  const double r2 = max_distance_m * max_distance_m;
+  d2 = static_cast<float>(r2 * (1.0 + 1e-5) + 1e-12);
+  impl_->tree.findNeighbors(result, q.data(), nanoflann::SearchParams());
+  if (result.size() == 0) return std::nullopt;
+  const Neighbor nb{i, squared_distance((*impl_->adaptor.points)[i], query)};
+  if (nb.squared_distance_m2 > r2) return std::nullopt;
+  return nb;
 }
 
 std::vector<Neighbor> KnnIndex::radius(const Eigen::Vector3d& query, double radius_m) const {

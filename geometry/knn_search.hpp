@@ -5,6 +5,7 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "geometry/point_cloud.hpp"
@@ -30,6 +31,9 @@ class KnnIndex {
   std::vector<Neighbor> knn(const Eigen::Vector3d& query, std::size_t k) const;
   /// The nearest point; std::nullopt-free: the cloud must be non-empty.
   Neighbor nearest(const Eigen::Vector3d& query) const;
+  /// The nearest point if one lies within `max_distance_m` (inclusive): the same point nearest() finds
+  /// then, but the search prunes everything farther (ICP's correspondence search).
+  std::optional<Neighbor> nearest_within(const Eigen::Vector3d& query, double max_distance_m) const;
   /// All points within `radius_m` (inclusive), sorted by distance.
   std::vector<Neighbor> radius(const Eigen::Vector3d& query, double radius_m) const;
 

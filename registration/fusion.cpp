@@ -8,6 +8,8 @@
 #include <optional>
 #include <tuple>
 
+#include <tbb/parallel_for.h>
+
 #include "geometry/error.hpp"
 #include "geometry/stopwatch.hpp"
 #include "geometry/knn_search.hpp"
@@ -56,8 +58,7 @@ std::pair<double, double> overlap_fit(const KnnIndex& index, const PointCloud& c
   double sq = 0.0;
   std::size_t used = 0;
   for (const auto& p : cloud_new.points) {
-    const Neighbor nb = index.nearest(T * p.cast<double>());
-    if (nb.squared_distance_m2 <= max_d * max_d) sq += nb.squared_distance_m2, ++used;
+    if (const auto nb = index.nearest_within(T * p.cast<double>(), max_d)) sq += nb->squared_distance_m2, ++used;
   }
   return {used ? std::sqrt(sq / double(used)) : std::numeric_limits<double>::infinity(),
           cloud_new.empty() ? 0.0 : double(used) / double(cloud_new.size())};
@@ -199,21 +200,24 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   };
 
   // Priors first: when a prior and a slide hypothesis verify alike, the prior (odometry, the mapper's
-  // prediction) is kept.
-  std::vector<Trial> trials;
-  for (const auto& T : priors) trials.push_back(run(T));
-  const std::size_t n_priors = trials.size();
-  // The slide hypotheses in order of their fit before refinement (the same verification score), and
-  // only the best `refine_hypotheses` refined: the true offset is rarely the curve's best minimum in a
-  // featureless tube, but its seed already fits the texture better than the slid ones.
-  std::vector<std::pair<double, std::size_t>> order;
-  for (std::size_t k = 0; k < result.slide.hypotheses.size(); ++k)
-    order.emplace_back(-verify(result.slide.hypotheses[k].T_base_new), k);
+  // prediction) is kept. Then the slide hypotheses in order of their fit before refinement (the same
+  // verification score), only the best `refine_hypotheses` of them when that is set. Every trial is
+  // independent (read-only shared state): they run in parallel, each into its own slot.
+  const std::size_t n_priors = priors.size();
+  std::vector<std::pair<double, std::size_t>> order(result.slide.hypotheses.size());
+  tbb::parallel_for(std::size_t{0}, order.size(), [&](std::size_t k) {
+    order[k] = {-verify(result.slide.hypotheses[k].T_base_new), k};
+  });
   std::stable_sort(order.begin(), order.end());
   if (config.refine_hypotheses > 0 && order.size() > static_cast<std::size_t>(config.refine_hypotheses))
     order.resize(static_cast<std::size_t>(config.refine_hypotheses));
-  for (const auto& [neg_q, k] : order) trials.push_back(run(result.slide.hypotheses[k].T_base_new, -neg_q));
-  if (trials.size() == n_priors) trials.push_back(run(result.T_base_new_slide));
+  std::vector<std::pair<Eigen::Isometry3d, std::optional<double>>> seeds;
+  for (const auto& T : priors) seeds.emplace_back(T, std::nullopt);
+  for (const auto& [neg_q, k] : order) seeds.emplace_back(result.slide.hypotheses[k].T_base_new, -neg_q);
+  if (seeds.size() == n_priors) seeds.emplace_back(result.T_base_new_slide, std::nullopt);
+  std::vector<Trial> trials(seeds.size());
+  tbb::parallel_for(std::size_t{0}, seeds.size(), std::size_t{1},
+                    [&](std::size_t k) { trials[k] = run(seeds[k].first, seeds[k].second); });
   std::size_t best = 0;
   // A later hypothesis must verify clearly better (by 0.02): trials that reach the same alignment keep
   // the slide curve's order.

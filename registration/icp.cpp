@@ -5,6 +5,8 @@
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <optional>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -171,11 +173,11 @@ IcpResult align_icp(const IcpTarget& target, const PointCloud& cloud_new, const 
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
       for (std::size_t i = r.begin(); i != r.end(); ++i) {
         moved[i] = T * cloud_new.points[i].cast<double>();
-        const Neighbor nb = index.nearest(moved[i]);
-        const bool ok = nb.squared_distance_m2 <= max_d * max_d &&
-                        (config.method == IcpMethod::PointToPoint || !normals[nb.index].isZero()) &&
-                        (target_mask.empty() || target_mask[nb.index] != 0);
-        corr[i] = {ok, nb.index, nb.squared_distance_m2};
+        const std::optional<Neighbor> nb = index.nearest_within(moved[i], max_d);
+        const bool ok = nb && (config.method == IcpMethod::PointToPoint || !normals[nb->index].isZero()) &&
+                        (target_mask.empty() || target_mask[nb->index] != 0);
+        corr[i] = ok ? Correspondence{true, nb->index, nb->squared_distance_m2}
+                     : Correspondence{false, 0, std::numeric_limits<double>::infinity()};
       }
     });
     // Trimming: keep the best (1 - trim) share of the valid correspondences.

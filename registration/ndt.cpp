@@ -214,8 +214,8 @@ IcpResult align_ndt(const PointCloud& base, const PointCloud& cloud_new, const E
   double sq = 0.0;
   std::size_t used = 0;
   for (std::size_t i = 0; i < n; ++i) {
-    const Neighbor nb = index.nearest(T * cloud_new.points[i].cast<double>());
-    if (nb.squared_distance_m2 <= res * res) sq += nb.squared_distance_m2, ++used;
+    if (const auto nb = index.nearest_within(T * cloud_new.points[i].cast<double>(), res))
+      sq += nb->squared_distance_m2, ++used;
   }
   result.rmse_m = used ? std::sqrt(sq / double(used)) : 0.0;
   result.converged = converged && cur.matched >= 10;

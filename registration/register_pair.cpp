@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cmath>
 
+#include <tbb/parallel_invoke.h>
+
 #include "geometry/error.hpp"
 #include "geometry/stopwatch.hpp"
 #include "geometry/knn_search.hpp"
@@ -73,16 +75,26 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
     r.total_ms = ms_since(t0);
     return r;
   }
-  // Every stage below sees the thinned scans (precomputed axes were detected on them too).
-  const auto tt = std::chrono::steady_clock::now();
-  const std::optional<PointCloud> base_thin = thinned(base_in, config), new_thin = thinned(new_in, config);
+  // Every stage below sees the thinned scans (precomputed axes were detected on them too). The two
+  // scans are thinned and their axes detected side by side (each task is deterministic on its own);
+  // thin_ms and axis_ms are then the slower scan's, axis_timings the sums over both.
+  std::optional<PointCloud> base_thin, new_thin;
+  double thin_ms[2] = {0, 0}, axis_ms[2] = {0, 0};
+  auto prepare = [&](const PointCloud& in, std::optional<PointCloud>& out, const AxisResult* given, AxisResult& axis,
+                     int k) {
+    const auto tt = std::chrono::steady_clock::now();
+    out = thinned(in, config);
+    thin_ms[k] = ms_since(tt);
+    const auto ta = std::chrono::steady_clock::now();
+    axis = given ? *given : detect_thinned_axis(out ? *out : in, config);
+    axis_ms[k] = ms_since(ta);
+  };
+  tbb::parallel_invoke([&] { prepare(base_in, base_thin, base_axis, r.base_axis, 0); },
+                       [&] { prepare(new_in, new_thin, new_axis, r.new_axis, 1); });
   const PointCloud& base = base_thin ? *base_thin : base_in;
   const PointCloud& cloud_new = new_thin ? *new_thin : new_in;
-  r.thin_ms = ms_since(tt);
-  const auto ta = std::chrono::steady_clock::now();
-  r.base_axis = base_axis ? *base_axis : detect_thinned_axis(base, config);
-  r.new_axis = new_axis ? *new_axis : detect_thinned_axis(cloud_new, config);
-  r.axis_ms = ms_since(ta);
+  r.thin_ms = std::max(thin_ms[0], thin_ms[1]);
+  r.axis_ms = std::max(axis_ms[0], axis_ms[1]);
   for (const auto& [given, a] : {std::pair{base_axis, &r.base_axis}, std::pair{new_axis, &r.new_axis}}) {
     if (given) continue;
     r.axis_timings.prepare_ms += a->timings.prepare_ms;

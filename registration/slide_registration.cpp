@@ -7,6 +7,8 @@
 #include <chrono>
 #include <cmath>
 
+#include <tbb/parallel_for.h>
+
 #include "geometry/error.hpp"
 #include "geometry/stopwatch.hpp"
 #include "registration/icp.hpp"
@@ -215,11 +217,13 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     const double c = std::max(verification_scale(base_axis.point_spacing_m, surface_noise(index, base),
                                                  refinement_voxel(base_axis.point_spacing_m, radius)),
                               0.5 * base_images.box_spacing_m);
+    result.hypothesis_fit.assign(result.hypotheses.size(), 0.0);
+    tbb::parallel_for(std::size_t{0}, result.hypotheses.size(), [&](std::size_t k) {
+      result.hypothesis_fit[k] = plane_fit_quality(index, base, sample, result.hypotheses[k].T_base_new, c, config.verification);
+    });
     std::size_t best_k = 0;
-    for (std::size_t k = 0; k < result.hypotheses.size(); ++k) {
-      result.hypothesis_fit.push_back(plane_fit_quality(index, base, sample, result.hypotheses[k].T_base_new, c));
+    for (std::size_t k = 0; k < result.hypotheses.size(); ++k)
       if (result.hypothesis_fit[k] > result.hypothesis_fit[best_k] + 0.02) best_k = k;
-    }
     result.hypothesis_chosen = static_cast<int>(best_k);
     result.verification_quality = result.hypothesis_fit[best_k];
     std::rotate(result.hypotheses.begin(), result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k),

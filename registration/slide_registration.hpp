@@ -9,6 +9,7 @@
 #include "geometry/point_cloud.hpp"
 #include "registration/slide_compare.hpp"
 #include "registration/slide_image.hpp"
+#include "registration/verification.hpp"
 
 namespace slidemap {
 
@@ -37,6 +38,8 @@ struct SlideRegistrationConfig {
   /// (verification.hpp) rather than by the d curve alone; the curve's own choice stays in `match`.
   /// Off reproduces the thesis's Algorithm 2 (the ablation); Fusion verifies after refinement instead.
   bool verify = true;
+  /// How that fit is scored (PlaneFitOptions).
+  PlaneFitOptions verification;
   /// Algorithm 5 with the base's axis points moved, per theta group, by the lateral offset the two
   /// groups' hull profiles show (profile_offset): the detected axes need not pass through the same
   /// point of the section. Off (default) = the thesis's reference points: measured, it moves wrong

@@ -191,6 +191,43 @@ TEST(KnnSearch, MatchesBruteForce) {
   }
 }
 
+TEST(KnnSearch, NearestWithinMatchesBruteForce) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<Eigen::Vector3f> pts(3000);
+  for (auto& p : pts) p = {u(rng), u(rng), 0.2f * u(rng)};
+  const KnnIndex index(pts);
+  int found = 0, missed = 0;
+  for (int t = 0; t < 400; ++t) {
+    const Eigen::Vector3d q(1.3 * u(rng), 1.3 * u(rng), 0.5 * u(rng));
+    const double r = 0.2 * (u(rng) + 1.0f);
+    std::size_t best = 0;
+    double best_d2 = std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < pts.size(); ++i)
+      if (const double d2 = (pts[i].cast<double>() - q).squaredNorm(); d2 < best_d2) best_d2 = d2, best = i;
+    const auto nb = index.nearest_within(q, r);
+    if (best_d2 <= r * r) {
+      ASSERT_TRUE(nb.has_value()) << t;
+      EXPECT_EQ(nb->index, best);
+      EXPECT_NEAR(nb->squared_distance_m2, best_d2, 1e-9);
+      ++found;
+    } else {
+      EXPECT_FALSE(nb.has_value()) << t;
+      ++missed;
+    }
+  }
+  EXPECT_GT(found, 50);  // both branches exercised
+  EXPECT_GT(missed, 50);
+  // Inclusive: a point at exactly the limit is found; negative limits and empty clouds find nothing.
+  const std::vector<Eigen::Vector3f> one = {{0.5f, 0, 0}};
+  const KnnIndex single(one);
+  EXPECT_TRUE(single.nearest_within({0, 0, 0}, 0.5).has_value());
+  EXPECT_FALSE(single.nearest_within({0, 0, 0}, 0.49).has_value());
+  EXPECT_FALSE(single.nearest_within({0, 0, 0}, -1).has_value());
+  const std::vector<Eigen::Vector3f> none;
+  EXPECT_FALSE(KnnIndex(none).nearest_within({0, 0, 0}, 10).has_value());
+}
+
 TEST(KnnSearch, SmallAndEmptyClouds) {
   PointCloud c;
   c.points = {{0, 0, 0}, {1, 0, 0}};
