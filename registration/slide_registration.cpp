@@ -214,12 +214,20 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     // judged at that scale at least: at the refinement's 3 cm a 5 cm-off true seed scores like a wrong
     // one. Simulated pairs under 10 cm, 3 cm -> half a box spacing (5 cm): tunnel seeds 1 / 2 / 7
     // 82 / 64 / 50 -> 82 / 68 / 75 %, mine 45 -> 55 %; hall 5 -> 5 % (its mean 250 -> 352 cm).
-    const double c = std::max(verification_scale(base_axis.point_spacing_m, surface_noise(index, base),
-                                                 refinement_voxel(base_axis.point_spacing_m, radius)),
-                              0.5 * base_images.box_spacing_m);
+    const double c_fine = verification_scale(base_axis.point_spacing_m, surface_noise(index, base),
+                                             refinement_voxel(base_axis.point_spacing_m, radius));
+    const double c = std::max(c_fine, 0.5 * base_images.box_spacing_m);
+    // A polished hypothesis is as exact as the planes allow: scored at the fine scale.
+    const double c_score = config.polish_iterations > 0 ? c_fine : c;
+    // The polish needs far fewer points than the score: every 4th of the sample (about 1000).
+    std::vector<Eigen::Vector3f> polish_sample;
+    for (std::size_t i = 0; i < sample.size(); i += 4) polish_sample.push_back(sample[i]);
     result.hypothesis_fit.assign(result.hypotheses.size(), 0.0);
     tbb::parallel_for(std::size_t{0}, result.hypotheses.size(), [&](std::size_t k) {
-      result.hypothesis_fit[k] = plane_fit_quality(index, base, sample, result.hypotheses[k].T_base_new, c, config.verification);
+      const Eigen::Isometry3d& T = result.hypotheses[k].T_base_new;
+      const Eigen::Isometry3d Tp =
+          config.polish_iterations > 0 ? polish_alignment(index, base, polish_sample, T, c, config.polish_iterations) : T;
+      result.hypothesis_fit[k] = plane_fit_quality(index, base, sample, Tp, c_score, config.verification);
     });
     std::size_t best_k = 0;
     for (std::size_t k = 0; k < result.hypotheses.size(); ++k)

@@ -39,7 +39,10 @@ struct SlideRegistrationConfig {
   /// Off reproduces the thesis's Algorithm 2 (the ablation); Fusion verifies after refinement instead.
   bool verify = true;
   /// How that fit is scored (PlaneFitOptions).
-  PlaneFitOptions verification;
+  PlaneFitOptions verification{FitWeighting::Area, true};
+  /// Each hypothesis is polished by this many point-to-plane steps (polish_alignment) before it is
+  /// scored; the answer stays the hypothesis's own transform (Algorithm 5's). 0 = scored as it is.
+  int polish_iterations = 8;
   /// Algorithm 5 with the base's axis points moved, per theta group, by the lateral offset the two
   /// groups' hull profiles show (profile_offset): the detected axes need not pass through the same
   /// point of the section. Off (default) = the thesis's reference points: measured, it moves wrong

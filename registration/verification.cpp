@@ -63,6 +63,43 @@ double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const st
   return weight_sum > 0.0 ? 1.0 - cost / (c * c * weight_sum) : 0.0;
 }
 
+Eigen::Isometry3d polish_alignment(const KnnIndex& index, const PointCloud& base,
+                                   const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T0, double c,
+                                   int iterations) {
+  Eigen::Isometry3d T = T0;
+  for (int it = 0; it < iterations; ++it) {
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    std::size_t used = 0;
+    for (const auto& pf : sample) {
+      const Eigen::Vector3d q = T * pf.cast<double>();
+      const auto nn = index.knn(q, 10);
+      if (nn.size() < 5 || nn.front().squared_distance_m2 > 9.0 * c * c) continue;
+      const LocalPlane plane = local_plane(base, nn);
+      const double r = plane.normal.dot(q - plane.mean);
+      const double w = 1.0 / (1.0 + (r * r) / (c * c));
+      // Left perturbation q -> q + w x q + t: dr = n . t + (q x n) . w.
+      Eigen::Matrix<double, 6, 1> J;
+      J << q.cross(plane.normal), plane.normal;
+      H += w * J * J.transpose();
+      g += w * J * r;
+      ++used;
+    }
+    if (used < 6) break;
+    // Levenberg damping relative to the problem's scale: a free direction gets no step.
+    const double lambda = 1e-3 * H.trace() / 6.0;
+    const Eigen::Matrix<double, 6, 1> dx = -(H + lambda * Eigen::Matrix<double, 6, 6>::Identity()).ldlt().solve(g);
+    if (!dx.allFinite()) break;
+    Eigen::Isometry3d D = Eigen::Isometry3d::Identity();
+    const double angle = dx.head<3>().norm();
+    if (angle > 0) D.linear() = Eigen::AngleAxisd(angle, dx.head<3>() / angle).toRotationMatrix();
+    D.translation() = dx.tail<3>();
+    T = D * T;
+    if (dx.tail<3>().norm() < 1e-4 && angle < 1e-5) break;
+  }
+  return T;
+}
+
 double surface_noise(const KnnIndex& index, const PointCloud& cloud, std::size_t n) {
   std::vector<double> rms;
   for (const auto& pf : verification_sample(cloud, n)) {

@@ -44,6 +44,15 @@ struct PlaneFitOptions {
 double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
                          const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options = {});
 
+/// `T` polished by `iterations` Gauss-Newton steps of the sample's point-to-plane residuals against
+/// the base's local planes (PCA of 10 nearest points within 3c), each residual weighted by Cauchy's
+/// loss at scale c, damped so a direction the planes leave free (along a featureless tube) stays put.
+/// A hypothesis half a box spacing off its alignment is scored after this as the refinement would
+/// score it, at a fraction of a refinement's cost (about `iterations` verifications).
+Eigen::Isometry3d polish_alignment(const KnnIndex& index, const PointCloud& base,
+                                   const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T, double c,
+                                   int iterations);
+
 /// The surface noise of a scan: the median, over about `n` of its points, of the RMS distance of the
 /// 10 nearest points from their PCA plane (m). `index` is built over `cloud.points`.
 double surface_noise(const KnnIndex& index, const PointCloud& cloud, std::size_t n = 500);

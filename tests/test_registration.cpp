@@ -380,6 +380,33 @@ TEST(Verification, SparseBaseIsNoEvidenceAgainstAnAlignment) {
   EXPECT_NEAR(plane_fit_quality(dense_index, dense, off, Eigen::Isometry3d::Identity(), c, {FitWeighting::Points, true}), 0.0, 1e-9);
 }
 
+TEST(Verification, PolishConvergesOnIndependentSamplesAndLeavesFreeDirectionsAlone) {
+  // Two independent samples of the same room: the new one moved by T_true^-1, the polish started 4 cm
+  // and 1.5 degrees off T_true must land within 5 mm and 0.2 degrees of it.
+  const PointCloud base = room(5, 60000);
+  const KnnIndex index(base.points);
+  const Eigen::Isometry3d T_true = make_isometry(0.05, -0.02, 0.3, {0.4, -0.2, 0.1});
+  std::vector<Eigen::Vector3f> sample;
+  for (const auto& p : transformed(room(6, 4000), T_true.inverse()).points) sample.push_back(p);
+  const Eigen::Isometry3d T0 = make_isometry(0.015, -0.01, 0.02, {0.03, -0.02, 0.015}) * T_true;
+  const Eigen::Isometry3d T = polish_alignment(index, base, sample, T0, 0.05, 8);
+  const PoseError e = pose_error(T, T_true);
+  EXPECT_LT(e.translation_m, 0.005);
+  EXPECT_LT(e.rotation_rad, 0.2 * M_PI / 180);
+  EXPECT_GT(pose_error(T0, T_true).translation_m, 0.03);
+  // A featureless tube along x: a 30 cm offset along the axis is invisible to the planes. The damped
+  // steps must leave it (no drift beyond 2 cm), while a 3 cm lateral offset is corrected.
+  const PointCloud t = tube(false);
+  const KnnIndex tube_index(t.points);
+  std::vector<Eigen::Vector3f> tube_sample;
+  for (std::size_t i = 0; i < t.size(); i += 10) tube_sample.push_back(t.points[i]);
+  Eigen::Isometry3d T1 = Eigen::Isometry3d::Identity();
+  T1.translation() = Eigen::Vector3d(0.30, 0.03, 0.0);
+  const Eigen::Isometry3d Tt = polish_alignment(tube_index, t, tube_sample, T1, 0.05, 8);
+  EXPECT_NEAR(Tt.translation().x(), 0.30, 0.02);
+  EXPECT_LT(std::abs(Tt.translation().y()), 0.005);
+}
+
 // --- NDT and Fusion -----------------------------------------------------------------------------
 
 #include "registration/fusion.hpp"
@@ -557,6 +584,20 @@ TEST(SimulatedTunnel, FusionBeatsIcpAgainstGroundTruth) {
   std::vector<double> isorted = icp_err;
   std::sort(isorted.begin(), isorted.end());
   EXPECT_GT(0.5 * (isorted[1] + isorted[2]), 0.5) << "ICP from identity slides along the tunnel (the thesis's finding)";
+}
+
+TEST(SimulatedTunnel, SlideVerificationDoesNotTakeTheReversedScan) {
+  // Seed 1's pair 1 -> 2 (the same scans as the full sequence's): scored as they are, the reversed
+  // axis hypothesis (180 degrees, 3.2 m of mean point error) fits the base's planes better (0.67)
+  // than the true offset's seed (0.63), which is a few cm off. Polished first, then scored at the
+  // fine scale and by area, the true offset wins: slide alone must land under 30 cm.
+  const SimulatedRun sim = simulate_run("tunnel", "--scans 3 --forward --seed 1");
+  ASSERT_EQ(sim.T_world.size(), 3u);
+  const auto [base, nw, truth] = sim.pair(1);
+  const PairResult sl = register_pair(base, nw, PairMethod::Slide, PairConfig{});
+  const double e = mean_point_error(nw, sl.T_base_new, truth);
+  std::printf("slide pair 1: %.3f m (%s)\n", e, sl.status.c_str());
+  EXPECT_LT(e, 0.30);
 }
 
 TEST(SimulatedMine, RejectedAxisStillRegistersWhenItFitsBetterThanIcp) {
