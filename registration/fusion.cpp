@@ -205,15 +205,26 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // independent (read-only shared state): they run in parallel, each into its own slot.
   const std::size_t n_priors = priors.size();
   std::vector<std::pair<double, std::size_t>> order(result.slide.hypotheses.size());
+  // When only some are refined, the screening polishes each seed first (as slide verification does):
+  // unpolished, a true seed a few cm off scores below a reversed or slid one.
+  const bool polish = config.refine_hypotheses > 0 && config.slide.polish_iterations > 0;
+  std::vector<Eigen::Vector3f> polish_sample;
+  for (std::size_t i = 0; polish && i < sample.size(); i += 4) polish_sample.push_back(sample[i]);
+  const double polish_c = std::max(plane_c, 0.5 * config.slide.images.box_spacing_m);
   tbb::parallel_for(std::size_t{0}, order.size(), [&](std::size_t k) {
-    order[k] = {-verify(result.slide.hypotheses[k].T_base_new), k};
+    const Eigen::Isometry3d& T = result.slide.hypotheses[k].T_base_new;
+    order[k] = {-verify(polish ? polish_alignment(base_full_index, base, polish_sample, T, polish_c,
+                                                  config.slide.polish_iterations)
+                               : T),
+                k};
   });
   std::stable_sort(order.begin(), order.end());
   if (config.refine_hypotheses > 0 && order.size() > static_cast<std::size_t>(config.refine_hypotheses))
     order.resize(static_cast<std::size_t>(config.refine_hypotheses));
   std::vector<std::pair<Eigen::Isometry3d, std::optional<double>>> seeds;
   for (const auto& T : priors) seeds.emplace_back(T, std::nullopt);
-  for (const auto& [neg_q, k] : order) seeds.emplace_back(result.slide.hypotheses[k].T_base_new, -neg_q);
+  for (const auto& [neg_q, k] : order)  // a polished screening score is not the seed's own
+    seeds.emplace_back(result.slide.hypotheses[k].T_base_new, polish ? std::nullopt : std::optional<double>(-neg_q));
   if (seeds.size() == n_priors) seeds.emplace_back(result.T_base_new_slide, std::nullopt);
   std::vector<Trial> trials(seeds.size());
   tbb::parallel_for(std::size_t{0}, seeds.size(), std::size_t{1},

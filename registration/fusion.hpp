@@ -55,12 +55,12 @@ struct FusionConfig {
   /// it verifies clearly better (by 0.05) than its seed.
   double max_correction_m = 0.0;
   /// Slide hypotheses refined, the best by their fit before refinement (0 = all). Priors are always
-  /// refined. On the simulated tunnel the true offset's seed ranks first or second by that fit on every
-  /// registrable pair, but on the hall the true seeds of pairs 3, 9 and 19 are 42-97 cm off and rank
-  /// 3rd-5th (their fit at the 3 cm scale is 0.01-0.07, noise). Refining all 8 costs about 1 s more
-  /// per hall pair (a wrong hypothesis runs to the iteration cap); with area weighting, hall pairs
-  /// under 10 cm 17 -> 19 of 22, tunnel and mine unchanged.
-  int refine_hypotheses = 0;
+  /// refined. The screening fit is of each seed polished first (slide.polish_iterations, as slide
+  /// verification does): unpolished, true hall seeds 42-97 cm off ranked 3rd-5th (fit 0.01-0.07 at the
+  /// 3 cm scale, noise), and all 8 had to be refined. Measured (session 5, pairs under 10 cm): all 8
+  /// unpolished / best 4 polished: hall 19 / 19 of 22, tunnel seeds 1 and 2 21 / 21, mine 20 / 20;
+  /// best 3 polished: hall 18. Best 4 saves a third of the refinement (150k pair 349 -> 236 ms).
+  int refine_hypotheses = 4;
   /// How the verification judges the fit (see PlaneFitOptions). Area weighting: the simulated hall's
   /// fusion pairs under 10 cm 15 -> 17 of 22 with 3 refined hypotheses (tunnel 21, mine 20, unchanged);
   /// per point, an alignment that puts the two sensors together wins. Sparse-base hits on top (every
