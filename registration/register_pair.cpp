@@ -77,7 +77,8 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
   }
   // Every stage below sees the thinned scans (precomputed axes were detected on them too). The two
   // scans are thinned and their axes detected side by side (each task is deterministic on its own);
-  // thin_ms and axis_ms are then the slower scan's, axis_timings the sums over both.
+  // thin_ms is the slower scan's, axis_ms the rest of the block's wall time, axis_timings the sums of
+  // the two scans' sub-steps.
   std::optional<PointCloud> base_thin, new_thin;
   double thin_ms[2] = {0, 0}, axis_ms[2] = {0, 0};
   auto prepare = [&](const PointCloud& in, std::optional<PointCloud>& out, const AxisResult* given, AxisResult& axis,
@@ -89,12 +90,14 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
     axis = given ? *given : detect_thinned_axis(out ? *out : in, config);
     axis_ms[k] = ms_since(ta);
   };
+  const auto tp = std::chrono::steady_clock::now();
   tbb::parallel_invoke([&] { prepare(base_in, base_thin, base_axis, r.base_axis, 0); },
                        [&] { prepare(new_in, new_thin, new_axis, r.new_axis, 1); });
+  const double prepare_ms = ms_since(tp);
   const PointCloud& base = base_thin ? *base_thin : base_in;
   const PointCloud& cloud_new = new_thin ? *new_thin : new_in;
   r.thin_ms = std::max(thin_ms[0], thin_ms[1]);
-  r.axis_ms = std::max(axis_ms[0], axis_ms[1]);
+  r.axis_ms = std::max(prepare_ms - r.thin_ms, std::max(axis_ms[0], axis_ms[1]));  // the stages sum to the wall
   for (const auto& [given, a] : {std::pair{base_axis, &r.base_axis}, std::pair{new_axis, &r.new_axis}}) {
     if (given) continue;
     r.axis_timings.prepare_ms += a->timings.prepare_ms;

@@ -61,8 +61,9 @@ struct PairResult {
   std::size_t hypothesis_chosen = 0;
   bool prior_chosen = false;           ///< fusion: the initial guess verified better than every slide hypothesis
   std::vector<FusionTrial> trials;     ///< fusion: every hypothesis tried (priors first), as verified
-  /// Wall-clock times. Both scans are thinned and their axes detected in parallel: thin_ms and axis_ms
-  /// are the slower scan's (axis_timings sums the two scans' sub-steps).
+  /// Wall-clock times. Both scans are thinned and their axes detected in parallel: thin_ms is the
+  /// slower scan's thinning, axis_ms the rest of that block's wall time (so the stages sum to the
+  /// total on one core or two); axis_timings sums the two scans' sub-steps (CPU-like).
   double axis_ms = 0.0, total_ms = 0.0;
   double thin_ms = 0.0;      ///< thinning (thin_scan), the slower of the two scans
   AxisTimings axis_timings;  ///< summed over the scans whose axis was detected here (none when passed in)
