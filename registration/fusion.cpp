@@ -262,14 +262,22 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // from the slide answer is kept only if it verifies better than it.
   const double max_move = config.max_correction_m > 0 ? config.max_correction_m : 2.0 * radius;
   const double moved = pose_error(result.T_base_new_slide, result.refine.T_base_new).translation_m;
-  const bool fits_better = t.quality >= t.quality_init - 0.01;
+  // The refinement is judged against its seed per point (the share of the new scan that fits), as
+  // the answer's quality is reported: the selection score weighs the far field most, where an
+  // overlap-only refinement may trade a little fit for a better near field (simulated tunnel pair
+  // 17 -> 18: area-weighted 0.54 -> 0.51 while the refinement moved 3 cm and stayed right).
+  const bool per_point = config.verification.weighting == FitWeighting::Points && !config.verification.sparse_base_hits;
+  const double q_seed = per_point ? t.quality_init : plane_fit_quality(base_full_index, base, sample, t.T_init, plane_c);
+  const double q_refined =
+      per_point ? t.quality : plane_fit_quality(base_full_index, base, sample, result.refine.T_base_new, plane_c);
+  const bool fits_better = q_refined >= q_seed - 0.01;
   if (!result.refine.converged && result.refine.status == "too_few_correspondences") {
     result.status = "slide_only";
     result.message = "refinement found too few correspondences";
   } else if (!fits_better) {
     result.status = "slide_only";
     result.message = "refinement fitted the overlap worse: rejected";
-  } else if (moved > max_move && t.quality < t.quality_init + 0.05) {
+  } else if (moved > max_move && q_refined < q_seed + 0.05) {
     result.status = "slide_only";
     result.message = "refinement moved the estimate " + std::to_string(moved) + " m, more than " +
                      std::to_string(max_move) + " m, without fitting clearly better: rejected";
@@ -279,13 +287,10 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     result.status = result.slide.status == SlideStatus::ambiguous && trials.size() < 2 ? "ambiguous" : "ok";
     if (result.status == "ambiguous") result.message = result.slide.message;
   }
-  // The answer's fit per point (the share of the new scan that fits), whatever weighting chose it: the
-  // area-weighted selection score runs lower on correct pairs (far, grazing points weigh most) and is
-  // comparable only between hypotheses of one pair; min_fit, the warnings and the mapper's trust are
-  // calibrated on the per-point share.
-  result.verification_quality = config.verification.weighting == FitWeighting::Points
-                                    ? (result.refinement_accepted ? t.quality : t.quality_init)
-                                    : plane_fit_quality(base_full_index, base, sample, result.T_base_new, plane_c);
+  // The answer's fit per point, whatever weighting chose it: the area-weighted selection score runs
+  // lower on correct pairs (far, grazing points weigh most) and is comparable only between hypotheses
+  // of one pair; min_fit, the warnings and the mapper's trust are calibrated on the per-point share.
+  result.verification_quality = result.refinement_accepted ? q_refined : q_seed;
   if (result.degeneracy.degenerate_along_axis && result.message.empty())
     result.message = "the refinement did not constrain translation along the axis: it rests on the slide image match";
   result.refine_ms = ms_since(t_refine);

@@ -204,6 +204,32 @@ TEST(UpAndBackTunnel, TurnaroundIsMappedAgainstGroundTruth) {
   fs::remove_all(dir);
 }
 
+// The demo's sequence (`slidemap simulate tunnel` defaults: 23 scans up and back, seed 1), mapped as
+// `slidemap demo` maps it. Session 5 nearly shipped a verification change that left the pairs' own
+// figures unchanged but broke this map (pair 17 -> 18 of the way back refused its refinement, the
+// mapper took a look-back edge 5 m off: ATE 2.7 m); this holds the whole chain to the ground truth.
+TEST(UpAndBackTunnel, DemoSequenceMapsAgainstGroundTruth) {
+  const std::string dir = temp_dir("demo_seq").string();
+  int code = 0;
+  const std::string out = run(std::string(SLIDEMAP_BINARY) + " simulate tunnel --out " + dir, &code);
+  ASSERT_EQ(code, 0) << out;
+  std::vector<std::string> files;
+  for (const auto& e : fs::directory_iterator(fs::path(dir) / "scans")) files.push_back(e.path().string());
+  std::sort(files.begin(), files.end());
+  ASSERT_EQ(files.size(), 23u);
+  const auto gt = io::read_poses((fs::path(dir) / "poses_kitti.txt").string());
+  MapConfig config;
+  config.method = PairMethod::Fusion;
+  config.loop_closure = true;
+  const MapResult r = build_map(files.size(), [&](std::size_t i) { return io::read_cloud(files[i]).cloud; }, config);
+  const TrajectoryErrors odo = trajectory_errors(r.T_world_odometry, gt);
+  const TrajectoryErrors lc = trajectory_errors(r.T_world, gt);
+  std::cout << "ATE chain " << odo.ate.rmse << " m, with loop closure " << lc.ate.rmse << " m\n";
+  EXPECT_LT(odo.ate.rmse, 0.10);
+  EXPECT_LT(lc.ate.rmse, 0.10);
+  fs::remove_all(dir);
+}
+
 // The library on the short sequence: the chain reaches a low ATE; loop closure does not make it worse.
 TEST_F(SimulatedTunnel, MapReachesLowAteAndLoopClosureHelps) {
   const auto files = scans();
