@@ -172,28 +172,45 @@ TEST(Png, ChecksumsAndLayout) {
   EXPECT_THROW(io::encode_png(io::RgbImage{}), Error);
 }
 
+/// `slidemap simulate tunnel ARGS` into a temporary folder: its scans' files and ground truth.
+struct SimulatedFiles {
+  std::string dir;
+  std::vector<std::string> files;
+  std::vector<Eigen::Isometry3d> gt;
+};
+SimulatedFiles simulate_files(const std::string& name, const std::string& args) {
+  SimulatedFiles s;
+  s.dir = temp_dir(name).string();
+  int code = 0;
+  const std::string out = run(std::string(SLIDEMAP_BINARY) + " simulate tunnel " + args + " --out " + s.dir, &code);
+  EXPECT_EQ(code, 0) << out;
+  for (const auto& e : fs::directory_iterator(fs::path(s.dir) / "scans")) s.files.push_back(e.path().string());
+  std::sort(s.files.begin(), s.files.end());
+  s.gt = io::read_poses((fs::path(s.dir) / "poses_kitti.txt").string());
+  return s;
+}
+
+/// The files mapped with fusion and loop closure (the demo's settings).
+MapResult map_fusion(const std::vector<std::string>& files) {
+  MapConfig config;
+  config.method = PairMethod::Fusion;
+  config.loop_closure = true;
+  return build_map(files.size(), [&](std::size_t i) { return io::read_cloud(files[i]).cloud; }, config);
+}
+
 // An up-and-back run whose robot turns round between two stops (scans 4 and 5 face opposite ways and
 // share almost nothing, as the nodding scanner looks forward): the mapper must look back past the
 // turn, and the map must still match the simulator's ground truth.
 TEST(UpAndBackTunnel, TurnaroundIsMappedAgainstGroundTruth) {
-  const std::string dir = temp_dir("upback").string();
-  int code = 0;
-  const std::string out = run(std::string(SLIDEMAP_BINARY) + " simulate tunnel --scans 10 --seed 3 --out " + dir, &code);
-  ASSERT_EQ(code, 0) << out;
-  std::vector<std::string> files;
-  for (const auto& e : fs::directory_iterator(fs::path(dir) / "scans")) files.push_back(e.path().string());
-  std::sort(files.begin(), files.end());
-  ASSERT_EQ(files.size(), 10u);
-  const auto gt = io::read_poses((fs::path(dir) / "poses_kitti.txt").string());
+  const SimulatedFiles sim = simulate_files("upback", "--scans 10 --seed 3");
+  ASSERT_EQ(sim.files.size(), 10u);
+  const auto& gt = sim.gt;
   // The truth has the turn: some consecutive pair turns by more than 135 deg.
   bool turn = false;
   for (std::size_t i = 0; i + 1 < gt.size(); ++i)
     turn = turn || rotation_angle((gt[i].inverse() * gt[i + 1]).linear()) > 135.0 * M_PI / 180.0;
   ASSERT_TRUE(turn);
-  MapConfig config;
-  config.method = PairMethod::Fusion;
-  config.loop_closure = true;
-  const MapResult r = build_map(files.size(), [&](std::size_t i) { return io::read_cloud(files[i]).cloud; }, config);
+  const MapResult r = map_fusion(sim.files);
   const TrajectoryErrors odo = trajectory_errors(r.T_world_odometry, gt);
   const TrajectoryErrors lc = trajectory_errors(r.T_world, gt);
   std::cout << "ATE chain " << odo.ate.rmse << " m, with loop closure " << lc.ate.rmse << " m (" << r.loops_accepted << "/"
@@ -201,7 +218,7 @@ TEST(UpAndBackTunnel, TurnaroundIsMappedAgainstGroundTruth) {
   EXPECT_LT(odo.ate.rmse, 0.10);
   EXPECT_LT(lc.ate.rmse, 0.10);
   EXPECT_LE(lc.ate.rmse, odo.ate.rmse + 0.005);
-  fs::remove_all(dir);
+  fs::remove_all(sim.dir);
 }
 
 // The demo's sequence (`slidemap simulate tunnel` defaults: 23 scans up and back, seed 1), mapped as
@@ -209,25 +226,16 @@ TEST(UpAndBackTunnel, TurnaroundIsMappedAgainstGroundTruth) {
 // figures unchanged but broke this map (pair 17 -> 18 of the way back refused its refinement, the
 // mapper took a look-back edge 5 m off: ATE 2.7 m); this holds the whole chain to the ground truth.
 TEST(UpAndBackTunnel, DemoSequenceMapsAgainstGroundTruth) {
-  const std::string dir = temp_dir("demo_seq").string();
-  int code = 0;
-  const std::string out = run(std::string(SLIDEMAP_BINARY) + " simulate tunnel --out " + dir, &code);
-  ASSERT_EQ(code, 0) << out;
-  std::vector<std::string> files;
-  for (const auto& e : fs::directory_iterator(fs::path(dir) / "scans")) files.push_back(e.path().string());
-  std::sort(files.begin(), files.end());
-  ASSERT_EQ(files.size(), 23u);
-  const auto gt = io::read_poses((fs::path(dir) / "poses_kitti.txt").string());
-  MapConfig config;
-  config.method = PairMethod::Fusion;
-  config.loop_closure = true;
-  const MapResult r = build_map(files.size(), [&](std::size_t i) { return io::read_cloud(files[i]).cloud; }, config);
+  const SimulatedFiles sim = simulate_files("demo_seq", "");
+  ASSERT_EQ(sim.files.size(), 23u);
+  const auto& gt = sim.gt;
+  const MapResult r = map_fusion(sim.files);
   const TrajectoryErrors odo = trajectory_errors(r.T_world_odometry, gt);
   const TrajectoryErrors lc = trajectory_errors(r.T_world, gt);
   std::cout << "ATE chain " << odo.ate.rmse << " m, with loop closure " << lc.ate.rmse << " m\n";
   EXPECT_LT(odo.ate.rmse, 0.10);
   EXPECT_LT(lc.ate.rmse, 0.10);
-  fs::remove_all(dir);
+  fs::remove_all(sim.dir);
 }
 
 // The library on the short sequence: the chain reaches a low ATE; loop closure does not make it worse.
