@@ -112,6 +112,15 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
     r.registered = s.registered();
     r.status = status_name(s.status);
     r.message = s.message;
+    // The same refusal as fusion's (min_fit, per point): slide's verified answers that fit below it are
+    // the turnarounds and the wrong ones (simulated: correct pairs 0.49-0.87, refused 0.04-0.30).
+    if (r.registered && s.verification_quality >= 0 && s.verification_quality < config.min_fit) {
+      r.registered = false;
+      r.status = "poor_fit";
+      r.message = "only " + std::to_string(static_cast<int>(std::lround(100.0 * s.verification_quality))) +
+                  "% of the new scan fits the base at the slide answer (verification quality below " +
+                  std::to_string(config.min_fit) + "); the transform is the best found, not trusted";
+    }
     r.slide = std::move(s);
   } else {
     FusionConfig fc = config.fusion;

@@ -39,7 +39,10 @@ struct PairConfig {
   /// returned unregistered (status "poor_fit", the transform kept as the best found): too little of the
   /// new scan lies on the base's surfaces to trust them. On the 66 simulated pairs (tunnel, hall, mine)
   /// every pair that registered under 10 cm verified at 0.53 or more; the tunnel's turnaround pair (under
-  /// 4 % shared points) at 0.28 and a mine pair 3.5 m off at 0.15. 0 = off.
+  /// 4 % shared points) at 0.28 and a mine pair 3.5 m off at 0.15. Slide's verified answers too (its
+  /// polished answer's fit per point): correct pairs 0.49-0.87 over tunnel seeds 1 and 2, hall and
+  /// mine; refused the two turnarounds (0.29, 0.30) and mine pairs 12 -> 13 and 20 -> 21 (0.04, 0.20,
+  /// 3-4 m off). 0 = off.
   double min_fit = 0.4;
   bool thin = true;
   double thin_voxel_m = 0.0;

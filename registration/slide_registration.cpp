@@ -223,17 +223,20 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     std::vector<Eigen::Vector3f> polish_sample;
     for (std::size_t i = 0; i < sample.size(); i += 4) polish_sample.push_back(sample[i]);
     result.hypothesis_fit.assign(result.hypotheses.size(), 0.0);
+    std::vector<Eigen::Isometry3d> polished(result.hypotheses.size());
     tbb::parallel_for(std::size_t{0}, result.hypotheses.size(), [&](std::size_t k) {
       const Eigen::Isometry3d& T = result.hypotheses[k].T_base_new;
-      const Eigen::Isometry3d Tp =
+      polished[k] =
           config.polish_iterations > 0 ? polish_alignment(index, base, polish_sample, T, c, config.polish_iterations) : T;
-      result.hypothesis_fit[k] = plane_fit_quality(index, base, sample, Tp, c_score, config.verification);
+      result.hypothesis_fit[k] = plane_fit_quality(index, base, sample, polished[k], c_score, config.verification);
     });
     std::size_t best_k = 0;
     for (std::size_t k = 0; k < result.hypotheses.size(); ++k)
       if (result.hypothesis_fit[k] > result.hypothesis_fit[best_k] + 0.02) best_k = k;
     result.hypothesis_chosen = static_cast<int>(best_k);
-    result.verification_quality = result.hypothesis_fit[best_k];
+    // The answer's fit per point at the scale it was scored at (the share of the new scan that fits),
+    // as fusion reports it: comparable across pairs, unlike an area-weighted selection score.
+    result.verification_quality = plane_fit_quality(index, base, sample, polished[best_k], c_score);
     std::rotate(result.hypotheses.begin(), result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k),
                 result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k) + 1);
     result.new_axis_reversed = result.hypotheses.front().new_axis_reversed;

@@ -71,8 +71,9 @@ struct SlideRegistrationResult {
   std::vector<SlideHypothesis> hypotheses;
   bool new_axis_reversed = false;
   std::size_t matched_pairs = 0;   ///< reference point pairs in the SVD (two per matched image)
-  /// With verify: the fit of every hypothesis (same order as `hypotheses` before the chosen one was
-  /// moved to the front), the index chosen, and the fit of the answer; -1 when not verified.
+  /// With verify: the selection score of every hypothesis (same order as `hypotheses` before the
+  /// chosen one was moved to the front), the index chosen, and the answer's (polished) fit per point,
+  /// the share of the new scan that fits; -1 when not verified.
   std::vector<double> hypothesis_fit;
   int hypothesis_chosen = 0;
   double verification_quality = -1.0;
