@@ -3,6 +3,8 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <string>
 
 #include <tbb/parallel_invoke.h>
 
@@ -24,6 +26,13 @@ const char* method_name(PairMethod m) {
 }
 
 namespace {
+/// A threshold as users type it (0.4, not 0.400000).
+std::string threshold_text(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.2g", v);
+  return buf;
+}
+
 /// The thinned scan, or nothing when thinning is off or merges no points.
 std::optional<PointCloud> thinned(const PointCloud& cloud, const PairConfig& config) {
   double v = config.thin_voxel_m;
@@ -119,7 +128,7 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
       r.status = "poor_fit";
       r.message = "only " + std::to_string(static_cast<int>(std::lround(100.0 * s.verification_quality))) +
                   "% of the new scan fits the base at the slide answer (verification quality below " +
-                  std::to_string(config.min_fit) + "); the transform is the best found, not trusted";
+                  threshold_text(config.min_fit) + "); the transform is the best found, not trusted";
     }
     r.slide = std::move(s);
   } else {
@@ -205,7 +214,7 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
         r.registered = false;
         r.status = "poor_fit";
         r.message += ", which fits only " + std::to_string(static_cast<int>(std::lround(100.0 * q_icp))) +
-                     "% of the new scan (verification quality below " + std::to_string(config.min_fit) +
+                     "% of the new scan (verification quality below " + threshold_text(config.min_fit) +
                      "); the transform is the best found, not trusted";
       }
     } else if (r.verification_quality < config.min_fit) {
@@ -213,7 +222,7 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
       r.status = "poor_fit";
       r.message = "only " + std::to_string(static_cast<int>(std::lround(100.0 * r.verification_quality))) +
                   "% of the new scan fits the base after fusion (verification quality below " +
-                  std::to_string(config.min_fit) +
+                  threshold_text(config.min_fit) +
                   "): too little overlap, or no alignment found; the transform is the best found, not trusted";
     }
   }
