@@ -208,12 +208,11 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // When only some are refined, the screening polishes each seed first (as slide verification does):
   // unpolished, a true seed a few cm off scores below a reversed or slid one.
   const bool polish = config.refine_hypotheses > 0 && config.slide.polish_iterations > 0;
-  std::vector<Eigen::Vector3f> polish_sample;
-  for (std::size_t i = 0; polish && i < sample.size(); i += 4) polish_sample.push_back(sample[i]);
+  const std::vector<Eigen::Vector3f> polish_points = polish ? polish_sample(sample) : std::vector<Eigen::Vector3f>{};
   const double polish_c = std::max(plane_c, 0.5 * config.slide.images.box_spacing_m);
   tbb::parallel_for(std::size_t{0}, order.size(), [&](std::size_t k) {
     const Eigen::Isometry3d& T = result.slide.hypotheses[k].T_base_new;
-    order[k] = {-verify(polish ? polish_alignment(base_full_index, base, polish_sample, T, polish_c,
+    order[k] = {-verify(polish ? polish_alignment(base_full_index, base, polish_points, T, polish_c,
                                                   config.slide.polish_iterations)
                                : T),
                 k};

@@ -61,9 +61,9 @@ struct FusionConfig {
   /// unpolished / best 4 polished: hall 19 / 19 of 22, tunnel seeds 1 and 2 21 / 21, mine 20 / 20;
   /// best 3 polished: hall 18. Best 4 saves a third of the refinement (150k pair 349 -> 236 ms).
   int refine_hypotheses = 4;
-  /// How the verification judges the fit (see PlaneFitOptions). Area weighting: the simulated hall's
-  /// fusion pairs under 10 cm 15 -> 17 of 22 with 3 refined hypotheses (tunnel 21, mine 20, unchanged);
-  /// per point, an alignment that puts the two sensors together wins. Sparse-base hits on top (every
+  /// How the verification judges the fit (see PlaneFitOptions). Area weighting alone: the simulated
+  /// hall's fusion pairs under 10 cm 15 -> 16 of 22 with 3 refined, unpolished seeds (measured at
+  /// 91e0141); per point, an alignment that puts the two sensors together wins. Sparse-base hits on top (every
   /// hypothesis refined, measured at 080d52b with the thesis's point error): hall 18 -> 19 of 22 under
   /// 10 cm (pair 16 -> 17, 4.3 m -> 2 mm; mean 70.5 -> 51.1 cm), tunnel 21 and mine 20 unchanged.
   PlaneFitOptions verification{FitWeighting::Area, true};

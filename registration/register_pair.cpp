@@ -26,11 +26,17 @@ const char* method_name(PairMethod m) {
 }
 
 namespace {
-/// A threshold as users type it (0.4, not 0.400000).
-std::string threshold_text(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.2g", v);
-  return buf;
+/// Marks `r` refused for a fit `q` below `min_fit` (status poor_fit, the transform kept): `message`
+/// with "{fit}" replaced by "N% of the new scan" and "{limit}" by the threshold as users type it.
+void refuse_poor_fit(PairResult& r, double q, double min_fit, std::string message) {
+  char limit[32];
+  std::snprintf(limit, sizeof limit, "%.2g", min_fit);
+  const std::string fit = std::to_string(static_cast<int>(std::lround(100.0 * q))) + "% of the new scan";
+  message.replace(message.find("{fit}"), 5, fit);
+  message.replace(message.find("{limit}"), 7, limit);
+  r.registered = false;
+  r.status = "poor_fit";
+  r.message = std::move(message) + "; the transform is the best found, not trusted";
 }
 
 /// The thinned scan, or nothing when thinning is off or merges no points.
@@ -123,13 +129,9 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
     r.message = s.message;
     // The same refusal as fusion's (min_fit, per point): slide's verified answers that fit below it are
     // the turnarounds and the wrong ones (simulated: correct pairs 0.49-0.87, refused 0.04-0.30).
-    if (r.registered && s.verification_quality >= 0 && s.verification_quality < config.min_fit) {
-      r.registered = false;
-      r.status = "poor_fit";
-      r.message = "only " + std::to_string(static_cast<int>(std::lround(100.0 * s.verification_quality))) +
-                  "% of the new scan fits the base at the slide answer (verification quality below " +
-                  threshold_text(config.min_fit) + "); the transform is the best found, not trusted";
-    }
+    if (r.registered && s.verification_quality >= 0 && s.verification_quality < config.min_fit)
+      refuse_poor_fit(r, s.verification_quality, config.min_fit,
+                      "only {fit} fits the base at the slide answer (verification quality below {limit})");
     r.slide = std::move(s);
   } else {
     FusionConfig fc = config.fusion;
@@ -210,20 +212,12 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
       r.status = "icp_fallback";
       r.refine = icp.refine;
       r.degeneracy = icp.degeneracy;
-      if (r.registered && q_icp < config.min_fit) {
-        r.registered = false;
-        r.status = "poor_fit";
-        r.message += ", which fits only " + std::to_string(static_cast<int>(std::lround(100.0 * q_icp))) +
-                     "% of the new scan (verification quality below " + threshold_text(config.min_fit) +
-                     "); the transform is the best found, not trusted";
-      }
+      if (r.registered && q_icp < config.min_fit)
+        refuse_poor_fit(r, q_icp, config.min_fit, r.message + ", which fits only {fit} (verification quality below {limit})");
     } else if (r.verification_quality < config.min_fit) {
-      r.registered = false;
-      r.status = "poor_fit";
-      r.message = "only " + std::to_string(static_cast<int>(std::lround(100.0 * r.verification_quality))) +
-                  "% of the new scan fits the base after fusion (verification quality below " +
-                  threshold_text(config.min_fit) +
-                  "): too little overlap, or no alignment found; the transform is the best found, not trusted";
+      refuse_poor_fit(r, r.verification_quality, config.min_fit,
+                      "only {fit} fits the base after fusion (verification quality below {limit}): too little "
+                      "overlap, or no alignment found");
     }
   }
   r.total_ms = ms_since(t0);

@@ -219,15 +219,13 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     const double c = std::max(c_fine, 0.5 * base_images.box_spacing_m);
     // A polished hypothesis is as exact as the planes allow: scored at the fine scale.
     const double c_score = config.polish_iterations > 0 ? c_fine : c;
-    // The polish needs far fewer points than the score: every 4th of the sample (about 1000).
-    std::vector<Eigen::Vector3f> polish_sample;
-    for (std::size_t i = 0; i < sample.size(); i += 4) polish_sample.push_back(sample[i]);
+    const std::vector<Eigen::Vector3f> polish_points = polish_sample(sample);
     result.hypothesis_fit.assign(result.hypotheses.size(), 0.0);
     std::vector<Eigen::Isometry3d> polished(result.hypotheses.size());
     tbb::parallel_for(std::size_t{0}, result.hypotheses.size(), [&](std::size_t k) {
       const Eigen::Isometry3d& T = result.hypotheses[k].T_base_new;
       polished[k] =
-          config.polish_iterations > 0 ? polish_alignment(index, base, polish_sample, T, c, config.polish_iterations) : T;
+          config.polish_iterations > 0 ? polish_alignment(index, base, polish_points, T, c, config.polish_iterations) : T;
       result.hypothesis_fit[k] = plane_fit_quality(index, base, sample, polished[k], c_score, config.verification);
     });
     std::size_t best_k = 0;

@@ -100,6 +100,12 @@ Eigen::Isometry3d polish_alignment(const KnnIndex& index, const PointCloud& base
   return T;
 }
 
+std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& sample) {
+  std::vector<Eigen::Vector3f> out;
+  for (std::size_t i = 0; i < sample.size(); i += 4) out.push_back(sample[i]);
+  return out;
+}
+
 double surface_noise(const KnnIndex& index, const PointCloud& cloud, std::size_t n) {
   std::vector<double> rms;
   for (const auto& pf : verification_sample(cloud, n)) {

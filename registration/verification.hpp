@@ -53,6 +53,10 @@ Eigen::Isometry3d polish_alignment(const KnnIndex& index, const PointCloud& base
                                    const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T, double c,
                                    int iterations);
 
+/// The subset of a verification sample polish_alignment runs on: every 4th point (about 1000); the
+/// polish needs far fewer points than the score.
+std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& sample);
+
 /// The surface noise of a scan: the median, over about `n` of its points, of the RMS distance of the
 /// 10 nearest points from their PCA plane (m). `index` is built over `cloud.points`.
 double surface_noise(const KnnIndex& index, const PointCloud& cloud, std::size_t n = 500);
