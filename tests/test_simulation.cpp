@@ -2,6 +2,8 @@
 // simulation/: ray casting against analytic worlds (cylinder, box), ground-truth consistency of a scan
 // sequence, determinism, nodder ghosting, world sanity (closed, centerline in free space, realistic
 // dimensions), the survey world, and the `slidemap simulate` command line.
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 
@@ -105,7 +107,10 @@ std::string read_file(const fs::path& p) {
 }
 
 int run_cli(const std::string& args, std::string* err = nullptr) {
-  const fs::path log = fs::temp_directory_path() / ("slidemap_sim_cli_" + std::to_string(std::rand()) + ".log");
+  // One log per test process and call: std::rand() alone repeats across the processes ctest runs in parallel.
+  static int calls = 0;
+  const fs::path log = fs::temp_directory_path() /
+                       ("slidemap_sim_cli_" + std::to_string(getpid()) + "_" + std::to_string(calls++) + ".log");
   const std::string cmd = std::string(SLIDEMAP_BINARY) + " " + args + " >" + log.string() + " 2>&1";
   const int rc = std::system(cmd.c_str());
   if (err) *err = read_file(log);
@@ -114,8 +119,9 @@ int run_cli(const std::string& args, std::string* err = nullptr) {
 }
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("slidemap_test_sim_" + name);
+  const fs::path p = fs::temp_directory_path() / ("slidemap_test_sim_" + std::to_string(getpid())) / name;
   fs::remove_all(p);
+  fs::create_directories(p.parent_path());
   return p;
 }
 }  // namespace
