@@ -122,6 +122,8 @@ const std::map<std::string, Entry>& entries() {
       SM_NUM("slide.compare.min_confidence", fusion.slide.compare.min_confidence),
       SM_NUM("slide.compare.intensity_weight", fusion.slide.compare.intensity_weight),
       SM_BOOL("slide.compare.prealign_roll", fusion.slide.compare.prealign_roll),
+      SM_NUM("slide.compare.max_roll_deg", fusion.slide.compare.max_roll_deg),
+      SM_NUM("slide.max_tilt_deg", fusion.slide.max_tilt_deg),
       SM_NUM("slide.reference_radius_m", fusion.slide.reference_radius_m),
       SM_BOOL("slide.try_reversed_axis", fusion.slide.try_reversed_axis),
       SM_INT("slide.compare.candidates", fusion.slide.compare.candidates, 1, 1000),

@@ -220,6 +220,10 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   std::stable_sort(order.begin(), order.end());
   if (config.refine_hypotheses > 0 && order.size() > static_cast<std::size_t>(config.refine_hypotheses))
     order.resize(static_cast<std::size_t>(config.refine_hypotheses));
+  // The refined seeds that turn the robot round (more than 90 degrees) go after those that do not, so
+  // a turnaround must verify clearly better to be chosen (turns_around in verification.hpp).
+  std::stable_partition(order.begin(), order.end(),
+                        [&](const auto& o) { return !turns_around(result.slide.hypotheses[o.second].T_base_new, base_axis.axis.gravity()); });
   std::vector<std::pair<Eigen::Isometry3d, std::optional<double>>> seeds;
   for (const auto& T : priors) seeds.emplace_back(T, std::nullopt);
   for (const auto& [neg_q, k] : order)  // a polished screening score is not the seed's own

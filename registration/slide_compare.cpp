@@ -189,6 +189,15 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
   // A global roll first: the best circular shift between the sums of all images of each scan. The
   // thesis assumes the roll between scans is small and searches d at theta = 0; pre-aligning the roll
   // keeps the d search sharp when the robot rolled more than a bin or two.
+  if (!(config.max_roll_deg > 0)) throw Error("slide compare", "max_roll_deg must be > 0");
+  // The roll window in rotation bins: shifts -max_shift..max_shift (the whole circle when it covers it).
+  const int max_shift = config.max_roll_deg >= 180 ? rot / 2
+                                                   : std::min(rot / 2, static_cast<int>(std::floor(config.max_roll_deg / 360.0 * rot + 1e-9)));
+  const bool full_circle = 2 * max_shift + 1 >= rot;
+  auto in_window = [&](int k) {  // k in [0, rot): is its signed shift inside the window?
+    const int s = k <= rot / 2 ? k : k - rot;
+    return full_circle || std::abs(s) <= max_shift;
+  };
   int roll0 = 0;
   if (config.prealign_roll) {
     const std::size_t bins = static_cast<std::size_t>(rot) * rad;
@@ -199,6 +208,7 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
       if (im.valid) for (std::size_t b = 0; b < bins; ++b) ys[b] += im.histogram[b];
     double best = kInf;
     for (int k = 0; k < rot; ++k) {
+      if (!in_window(k)) continue;
       const double d = image_difference(xs, ys, rot, rad, SlideMetric::MeanAbsolute, k);
       if (d < best) best = d, roll0 = k <= rot / 2 ? k : k - rot;
     }
@@ -258,6 +268,7 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
       for (int o = range.begin(); o != range.end(); ++o) {
         if (pairs[o] < min_pairs) continue;
         for (int k = 1; k < rot; ++k) {
+          if (!in_window(k)) continue;
           const int shift = k <= rot / 2 ? k : k - rot;
           double acc = 0.0;
           int valid = 0;
@@ -323,8 +334,9 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
         }
       }
       if (count == 0) continue;
-      std::vector<double> sk(rot);
+      std::vector<double> sk(rot, kInf);
       for (int k = 0; k < rot; ++k) {
+        if (!in_window(k)) continue;
         sk[k] = pair_difference(xc, yc, k);
         if (!std::isfinite(sk[k])) sk[k] = kInf;
       }

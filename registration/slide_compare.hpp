@@ -48,6 +48,12 @@ struct SlideCompareConfig {
   double intensity_weight = 0.5;     ///< weight of the intensity channel's difference, when both have it
   /// Search d at the roll that best aligns the two scans' summed images, rather than at theta = 0.
   bool prealign_roll = true;
+  /// Largest roll between the scans searched, either way about theta = 0 (degrees). Each scan's images
+  /// are referenced to its own gravity, so the true roll is only the two sensors' tilt disagreement
+  /// about the axis; a rectangular or square section also matches rolled by 180 or 90 degrees (the
+  /// simulated hall: upside-down answers 5-6 m off that verified as well as the truth), which this
+  /// window excludes. >= 180 = the full circle (the thesis; for scans whose gravity is not known).
+  double max_roll_deg = 45.0;
   int candidates = 4;  ///< local minima kept for verification (>= 1)
 };
 

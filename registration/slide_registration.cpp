@@ -14,10 +14,6 @@
 #include "registration/icp.hpp"
 
 namespace slidemap {
-namespace {
-
-
-}  // namespace
 
 const char* status_name(SlideStatus s) {
   switch (s) {
@@ -26,6 +22,7 @@ const char* status_name(SlideStatus s) {
     case SlideStatus::no_axis: return "no_axis";
     case SlideStatus::too_little_overlap: return "too_little_overlap";
     case SlideStatus::too_few_points: return "too_few_points";
+    case SlideStatus::gravity_mismatch: return "gravity_mismatch";
   }
   return "unknown";
 }
@@ -110,6 +107,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   const auto t0 = std::chrono::steady_clock::now();
   SlideRegistrationResult result;
   if (config.reference_radius_m < 0) throw Error("slide config", "reference_radius_m must be >= 0");
+  if (!(config.max_tilt_deg > 0)) throw Error("slide config", "max_tilt_deg must be > 0");
   if (!base_axis.ok() || base_axis.axis.size() < 2) {
     result.status = SlideStatus::no_axis;
     result.message = "the base scan has no natural axis";
@@ -180,11 +178,18 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   if (config.max_hypotheses > 0 && all.size() > static_cast<std::size_t>(config.max_hypotheses))
     all.resize(static_cast<std::size_t>(config.max_hypotheses));
   std::vector<const SlideImageSet*> hypothesis_sets;  // the new image set each hypothesis came from
+  const Eigen::Vector3d g_base = base_axis.axis.gravity().normalized(), g_new = new_axis.axis.gravity().normalized();
+  const double min_cos_tilt = config.max_tilt_deg >= 180 ? -2.0 : std::cos(config.max_tilt_deg * M_PI / 180.0);
+  std::size_t tilted = 0;
   for (const Tagged& t : all) {
     std::size_t used = 0;
     try {
       SlideHypothesis h;
       h.T_base_new = extract_slide_transform(base_images, *t.set, *t.c, r, used, config.recentre, config.robust_extraction);
+      if ((h.T_base_new.linear() * g_new).dot(g_base) < min_cos_tilt) {
+        ++tilted;
+        continue;
+      }
       h.d_m = t.c->d_m;
       h.selection = t.c->selection;
       h.new_axis_reversed = t.reversed;
@@ -195,6 +200,13 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     } catch (const Error&) {
       // a candidate with too few matched images is no hypothesis
     }
+  }
+  if (result.hypotheses.empty() && tilted > 0) {
+    result.status = SlideStatus::gravity_mismatch;
+    result.message = "every hypothesis turns gravity by more than max_tilt_deg (" + std::to_string(config.max_tilt_deg) +
+                     " degrees): check --gravity";
+    result.total_ms = ms_since(t0);
+    return result;
   }
   if (result.hypotheses.empty()) {
     result.status = SlideStatus::too_few_points;
@@ -228,8 +240,14 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
           config.polish_iterations > 0 ? polish_alignment(index, base, polish_points, T, c, config.polish_iterations) : T;
       result.hypothesis_fit[k] = plane_fit_quality(index, base, sample, polished[k], c_score, config.verification);
     });
-    std::size_t best_k = 0;
-    for (std::size_t k = 0; k < result.hypotheses.size(); ++k)
+    // In the curve's order, but those that turn the robot round after those that do not (turns_around
+    // in verification.hpp): a turnaround must fit clearly better to be chosen.
+    std::vector<std::size_t> order(result.hypotheses.size());
+    for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
+    std::stable_partition(order.begin(), order.end(),
+                          [&](std::size_t k) { return !turns_around(result.hypotheses[k].T_base_new, g_base); });
+    std::size_t best_k = order.front();
+    for (std::size_t k : order)
       if (result.hypothesis_fit[k] > result.hypothesis_fit[best_k] + 0.02) best_k = k;
     result.hypothesis_chosen = static_cast<int>(best_k);
     // The answer's fit per point at the scale it was scored at (the share of the new scan that fits),

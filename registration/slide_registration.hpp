@@ -19,6 +19,7 @@ enum class SlideStatus {
   no_axis,             ///< a scan has no natural axis
   too_little_overlap,  ///< no offset of the image sequences overlaps enough
   too_few_points,      ///< too few valid images to compare
+  gravity_mismatch,    ///< every hypothesis turns gravity further than max_tilt_deg
 };
 const char* status_name(SlideStatus s);
 
@@ -29,6 +30,10 @@ struct SlideRegistrationConfig {
   double reference_radius_m = 0.0;
   /// Also try the new scan's axis reversed (the robot may face the other way) and keep the better.
   bool try_reversed_axis = true;
+  /// Hypotheses whose rotation turns the new scan's gravity further than this from the base's
+  /// (degrees) are dropped: a ground robot does not turn over between two scans, and a tunnel whose
+  /// section is symmetric about its centre matches upside down as well as upright. >= 180 = none dropped.
+  double max_tilt_deg = 45.0;
   /// Hypotheses kept over both orientations, best selection first (0 = every candidate of both:
   /// 2 x compare.candidates). The true offset is often not the best minimum of either orientation's
   /// curve in a featureless tube (the simulated tunnel's pair 6-7: third of four), so the refinement

@@ -100,6 +100,16 @@ Eigen::Isometry3d polish_alignment(const KnnIndex& index, const PointCloud& base
   return T;
 }
 
+bool turns_around(const Eigen::Isometry3d& T, const Eigen::Vector3d& gravity) {
+  const Eigen::Vector3d g = gravity.normalized();
+  // A horizontal direction: the axis least aligned with gravity, made orthogonal to it.
+  Eigen::Index i = 0;
+  g.cwiseAbs().minCoeff(&i);
+  const Eigen::Vector3d h = (Eigen::Vector3d::Unit(i) - g[i] * g).normalized();
+  const Eigen::Vector3d v = T.linear() * h;
+  return (v - v.dot(g) * g).dot(h) < 0;
+}
+
 std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& sample) {
   std::vector<Eigen::Vector3f> out;
   for (std::size_t i = 0; i < sample.size(); i += 4) out.push_back(sample[i]);

@@ -53,6 +53,14 @@ Eigen::Isometry3d polish_alignment(const KnnIndex& index, const PointCloud& base
                                    const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T, double c,
                                    int iterations);
 
+/// Whether T turns the scanner round about gravity by more than 90 degrees (a horizontal direction and
+/// its image, both projected onto the horizontal plane, point apart). Hypotheses that verify alike are
+/// then ranked after those that do not turn round: between two stops a robot seldom turns round, and a
+/// corridor whose section and walls are alike both ways matches reversed about as well as forward (the
+/// simulated hall: reversed answers 4-6 m off fitting within 0.01 of the truth). A real turnaround must
+/// fit clearly better (by the selection's margin) to be chosen.
+bool turns_around(const Eigen::Isometry3d& T, const Eigen::Vector3d& gravity = -Eigen::Vector3d::UnitZ());
+
 /// The subset of a verification sample polish_alignment runs on: every 4th point (about 1000); the
 /// polish needs far fewer points than the score.
 std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& sample);

@@ -319,6 +319,75 @@ TEST(SlideRegistration, NoAxisAndNoOverlapAreStatuses) {
   EXPECT_THROW(register_slide(base, straight_axis(10), base, straight_axis(10), cfg), Error);
 }
 
+namespace {
+/// Image sets of n images whose every rotation row holds its mass at one radial bin: a random profile
+/// along the axis that repeats after half a turn (a section symmetric about its centre) but for a
+/// small asymmetry. `roll_bins` rotates every image (a'[t] = a[t - roll]).
+SlideImageSet profile_images(int n, int roll_bins, std::uint64_t seed) {
+  SlideImageSet set;
+  set.rot_bins = 72, set.rad_bins = 24, set.box_spacing_m = 0.1, set.box_length_m = 0.2, set.max_radius_m = 2.4;
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<int> rho(6, 17);
+  for (int i = 0; i < n; ++i) {
+    SlideImage im;
+    im.s_m = 0.1 * i, im.valid = true, im.point_count = 1000;
+    im.histogram.assign(72 * 24, 0.0f);
+    std::vector<int> half(36);
+    for (int& r : half) r = rho(rng);
+    for (int t = 0; t < 72; ++t) {
+      const int r = half[t % 36] + (t >= 36 && t % 9 == 0 ? 2 : 0);  // the asymmetry: 4 rows differ by 2 bins
+      im.histogram[((t + roll_bins) % 72) * 24 + r] = 1.0f;
+    }
+    set.images.push_back(std::move(im));
+  }
+  return set;
+}
+}  // namespace
+
+TEST(SlideCompare, RollWindowExcludesTheHalfTurnOfASymmetricSection) {
+  // The new images are the base's rotated by 190 degrees: the roll back, -190 = 170 degrees, matches
+  // them exactly, and -10 degrees all but the asymmetric rows. Searched over the full circle the roll is
+  // 170 degrees; within the default 45-degree window (gravity known) it must be the upright -10.
+  const SlideImageSet base = profile_images(40, 0, 11), rolled = profile_images(40, 38, 11);
+  SlideCompareConfig full;
+  full.max_roll_deg = 180;
+  for (const SlideCompareConfig& cfg : {full, SlideCompareConfig{}}) {
+    const SlideMatch m = compare_slide_images(base, rolled, cfg);
+    ASSERT_TRUE(m.found);
+    EXPECT_EQ(m.offset, 0);
+    ASSERT_FALSE(m.groups.empty());
+    const double expect = cfg.max_roll_deg >= 180 ? 170.0 : -10.0;
+    for (const ThetaGroup& g : m.groups) EXPECT_NEAR(g.theta_rad * 180 / M_PI, expect, 2.5) << cfg.max_roll_deg;
+  }
+  SlideCompareConfig bad;
+  bad.max_roll_deg = 0;
+  EXPECT_THROW(compare_slide_images(base, rolled, bad), Error);
+}
+
+TEST(SlideRegistration, HypothesesThatTurnGravityOverAreDropped) {
+  // The new scan is upside down (rolled 180 degrees about the axis) but both declare gravity -z, as a
+  // scanner mounted upside down without --gravity would. Searched over the full circle, the images
+  // match at theta = 180 degrees and Algorithm 5 finds the true transform, which turns gravity over:
+  // the tilt gate drops it, and every hypothesis left keeps gravity within 45 degrees. With the gate
+  // off (max_tilt_deg 180) the same pair registers at the truth. (gravity_mismatch, when nothing is
+  // left, is a status of the command's JSON.)
+  const PointCloud base = synthetic_tunnel(0, 16, 41);
+  const Eigen::Isometry3d T_base_new = make_isometry(M_PI, 0, 0, {2.0, 0, 0});
+  const PointCloud seen = transformed(synthetic_tunnel(2.0, 14.0, 42), T_base_new.inverse());
+  SlideRegistrationConfig cfg;
+  cfg.compare.max_roll_deg = 180;
+  const SlideRegistrationResult r = register_slide(base, straight_axis(16), seen, straight_axis(12), cfg);
+  for (const SlideHypothesis& h : r.hypotheses)
+    EXPECT_GE((h.T_base_new.linear() * Eigen::Vector3d::UnitZ()).z(), std::cos(M_PI / 4) - 1e-9) << h.d_m;
+  EXPECT_GT(pose_error(r.T_base_new, T_base_new).rotation_rad, M_PI / 2);
+  cfg.max_tilt_deg = 180;
+  const SlideRegistrationResult off = register_slide(base, straight_axis(16), seen, straight_axis(12), cfg);
+  ASSERT_TRUE(off.registered()) << off.message;
+  const PoseError e = pose_error(off.T_base_new, T_base_new);
+  EXPECT_LT(e.translation_m, 0.10);
+  EXPECT_LT(e.rotation_rad, 5.0 * M_PI / 180);
+}
+
 // --- Verification --------------------------------------------------------------------------------
 
 #include "registration/verification.hpp"
@@ -378,6 +447,18 @@ TEST(Verification, SparseBaseIsNoEvidenceAgainstAnAlignment) {
   const KnnIndex dense_index(dense.points);
   const std::vector<Eigen::Vector3f> off = {{0.005f, 0.005f, 0.07f}, {-0.305f, 0.215f, 0.07f}};
   EXPECT_NEAR(plane_fit_quality(dense_index, dense, off, Eigen::Isometry3d::Identity(), c, {FitWeighting::Points, true}), 0.0, 1e-9);
+}
+
+TEST(Verification, TurnsAroundIsAYawOfMoreThanAQuarterTurnAboutGravity) {
+  for (double yaw_deg : {0.0, 60.0, 89.0, -89.0, 91.0, -120.0, 180.0}) {
+    const bool expect = std::abs(yaw_deg) > 90;
+    EXPECT_EQ(turns_around(make_isometry(0, 0, yaw_deg * M_PI / 180, {3, 1, 0})), expect) << yaw_deg;
+    // Tilted by 10 degrees of roll and pitch, still decided by the yaw.
+    EXPECT_EQ(turns_around(make_isometry(0.17, -0.17, yaw_deg * M_PI / 180, {0, 0, 0})), expect) << yaw_deg;
+    // With gravity along -x, the turn about gravity is a rotation about x.
+    EXPECT_EQ(turns_around(make_isometry(yaw_deg * M_PI / 180, 0, 0, {0, 0, 0}), -Eigen::Vector3d::UnitX()), expect)
+        << yaw_deg;
+  }
 }
 
 TEST(Verification, PolishConvergesOnIndependentSamplesAndLeavesFreeDirectionsAlone) {
@@ -598,6 +679,24 @@ TEST(SimulatedTunnel, SlideVerificationDoesNotTakeTheReversedScan) {
   const double e = mean_point_error(nw, sl.T_base_new, truth);
   std::printf("slide pair 1: %.3f m (%s)\n", e, sl.status.c_str());
   EXPECT_LT(e, 0.30);
+}
+
+TEST(SimulatedHall, SymmetricCorridorIsNotRegisteredUpsideDownOrReversed) {
+  // The simulated hall (seed 1) is a straight corridor of rounded-rectangle section, alike upside down
+  // and both ways but for its door recesses. At 1fda19a fusion registered pair 8 -> 9 upside down and
+  // reversed (5.6 m off: the roll was searched over the full circle) and pair 11 -> 12 reversed (5.7 m
+  // off); with the roll window alone, 16 -> 17 came out reversed (4.3 m), its two answers verifying
+  // within 0.01 of each other. With the window, the tilt gate and turnarounds ranked after forward
+  // answers, each must land under 10 cm of the ground truth.
+  const SimulatedRun sim = simulate_run("hall", "--scans 18 --seed 1");
+  ASSERT_EQ(sim.T_world.size(), 18u);
+  for (std::size_t i : {8u, 11u, 16u}) {
+    const auto [base, nw, truth] = sim.pair(i);
+    const PairResult f = register_pair(base, nw, PairMethod::Fusion, PairConfig{});
+    const double e = mean_point_error(nw, f.T_base_new, truth);
+    std::printf("PAIR %zu fusion %.3f m (%s)\n", i, e, f.status.c_str());
+    EXPECT_LT(e, 0.10) << "pair " << i << ": " << f.status;
+  }
 }
 
 TEST(SimulatedMine, RejectedAxisStillRegistersWhenItFitsBetterThanIcp) {
