@@ -162,9 +162,12 @@ std::optional<SectionFit> fit_circle_ransac(const std::vector<Eigen::Vector2d>& 
     if (i == j || j == k || i == k) continue;
     const auto c = circle_from_3(pts[i], pts[j], pts[k]);
     if (!c || (*c)(2) < min_radius || (*c)(2) > max_radius) continue;
-    std::size_t score = 0;
-    for (std::size_t m = 0; m < n; m += stride)
-      if (std::abs((pts[m] - c->head<2>()).norm() - (*c)(2)) <= threshold) ++score;
+    // Scored until it can no longer beat the best (the same choice, sooner).
+    std::size_t score = 0, left = (n + stride - 1) / stride;
+    const Eigen::Vector2d centre = c->head<2>();
+    const double radius = (*c)(2);
+    for (std::size_t m = 0; m < n && score + left > best_score; m += stride, --left)
+      if (std::abs((pts[m] - centre).norm() - radius) <= threshold) ++score;
     if (score > best_score) best_score = score, best = c;
   }
   if (!best) return std::nullopt;

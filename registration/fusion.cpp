@@ -9,6 +9,7 @@
 #include <tuple>
 
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_invoke.h>
 
 #include "geometry/error.hpp"
 #include "geometry/stopwatch.hpp"
@@ -64,6 +65,40 @@ std::pair<double, double> overlap_fit(const KnnIndex& index, const PointCloud& c
           cloud_new.empty() ? 0.0 : double(used) / double(cloud_new.size())};
 }
 
+/// Fusion's refinement side, which needs the base's axis but not the slide answer: built while the
+/// slide images are matched when the tunnel radius is known.
+struct RefineSide {
+  double voxel = 0, fit_d = 0, plane_c = 0;
+  PointCloud base_ds, new_ds;
+  IcpConfig icp;
+  NdtConfig ndt;
+  std::optional<IcpTarget> icp_target;  ///< ICP's base side (tree, normals, spacing), shared by every hypothesis
+  std::optional<KnnIndex> ndt_index;    ///< NDT builds its own grid; this serves the overlap fit
+  std::optional<KnnIndex> full_index;   ///< the full-resolution base, for the verification
+  std::vector<Eigen::Vector3f> sample;  ///< about 4000 new points, for the verification
+};
+
+void prepare_refinement(RefineSide& side, const PointCloud& base, const AxisResult& base_axis,
+                        const PointCloud& cloud_new, const FusionConfig& config, double radius) {
+  // Downsample for the refinement (scale from the data).
+  const double spacing = std::max(base_axis.point_spacing_m, 0.0);
+  side.voxel = config.refine_voxel_m > 0 ? config.refine_voxel_m : refinement_voxel(spacing, radius);
+  side.base_ds = voxel_downsample(base, {side.voxel, VoxelMode::Centroid});
+  side.new_ds = voxel_downsample(cloud_new, {side.voxel, VoxelMode::Centroid});
+  side.icp = config.icp;
+  if (side.icp.max_correspondence_distance_m == IcpConfig{}.max_correspondence_distance_m)
+    side.icp.max_correspondence_distance_m = std::max(radius, 4.0 * side.voxel);  // the slide answer is within a radius
+  side.ndt = config.ndt;
+  if (side.ndt.resolution_m <= 0) side.ndt.resolution_m = std::clamp(radius / 1.5, 4.0 * side.voxel, 2.0);
+  // Each hypothesis's overlap is a mask over ICP's base side.
+  if (config.refine == RefineMethod::Icp && side.base_ds.size() >= 3) side.icp_target.emplace(side.base_ds, side.icp);
+  else side.ndt_index.emplace(side.base_ds.points);
+  side.fit_d = std::max(3.0 * side.voxel, 0.1 * radius);
+  side.full_index.emplace(base.points);
+  side.sample = verification_sample(cloud_new);
+  side.plane_c = verification_scale(spacing, surface_noise(*side.full_index, base), side.voxel);
+}
+
 }  // namespace
 
 IcpResult refine_registration(const PointCloud& base, const PointCloud& cloud_new, const Eigen::Isometry3d& T_init,
@@ -86,7 +121,14 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // The slide hypotheses are verified here after refinement, not by the slide registration itself.
   SlideRegistrationConfig slide_config = config.slide;
   slide_config.verify = false;
-  result.slide = register_slide(base, base_axis, cloud_new, new_axis, slide_config);
+  RefineSide side;
+  const bool radius_known = base_axis.tunnel_radius_m > 0;
+  auto run_slide = [&] { result.slide = register_slide(base, base_axis, cloud_new, new_axis, slide_config); };
+  if (radius_known)
+    tbb::parallel_invoke(run_slide,
+                         [&] { prepare_refinement(side, base, base_axis, cloud_new, config, base_axis.tunnel_radius_m); });
+  else
+    run_slide();
   result.T_base_new_slide = result.slide.T_base_new;
   result.T_base_new = result.slide.T_base_new;
   if (!result.slide.registered()) {
@@ -100,33 +142,19 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   const Eigen::Vector3d axis_dir = base_axis.axis.points().back() - base_axis.axis.points().front();
   result.base_axis_direction = axis_dir.norm() > 0 ? axis_dir.normalized() : Eigen::Vector3d::UnitX();
 
-  // Downsample for the refinement (scale from the data).
-  const double spacing = std::max(base_axis.point_spacing_m, 0.0);
-  const double voxel = config.refine_voxel_m > 0 ? config.refine_voxel_m : refinement_voxel(spacing, radius);
-  const PointCloud base_ds = voxel_downsample(base, {voxel, VoxelMode::Centroid});
-  const PointCloud new_ds = voxel_downsample(cloud_new, {voxel, VoxelMode::Centroid});
+  if (!radius_known) prepare_refinement(side, base, base_axis, cloud_new, config, radius);
+  const PointCloud &base_ds = side.base_ds, &new_ds = side.new_ds;
+  const IcpConfig& icp = side.icp;
+  const NdtConfig& ndt = side.ndt;
+  const std::optional<IcpTarget>& icp_target = side.icp_target;
+  const KnnIndex& base_index = icp_target ? icp_target->index : *side.ndt_index;
+  const KnnIndex& base_full_index = *side.full_index;
+  const std::vector<Eigen::Vector3f>& sample = side.sample;
+  const double fit_d = side.fit_d, plane_c = side.plane_c;
 
   const Eigen::Matrix3d R_norm = rotation_to_x(result.base_axis_direction);
   std::vector<Eigen::Vector3d> yb;
   for (const auto& p : base_ds.points) yb.push_back(R_norm * p.cast<double>());
-
-  IcpConfig icp = config.icp;
-  if (icp.max_correspondence_distance_m == IcpConfig{}.max_correspondence_distance_m)
-    icp.max_correspondence_distance_m = std::max(radius, 4.0 * voxel);  // the slide answer is within a radius
-  NdtConfig ndt = config.ndt;
-  if (ndt.resolution_m <= 0) ndt.resolution_m = std::clamp(radius / 1.5, 4.0 * voxel, 2.0);
-  // ICP's base side (tree, normals, spacing) once for every hypothesis; each hypothesis's overlap is a
-  // mask over it. Its tree also serves the overlap fit; NDT builds its own grid.
-  std::optional<IcpTarget> icp_target;
-  std::optional<KnnIndex> ndt_index;
-  if (config.refine == RefineMethod::Icp && base_ds.size() >= 3) icp_target.emplace(base_ds, icp);
-  else ndt_index.emplace(base_ds.points);
-  const KnnIndex& base_index = icp_target ? icp_target->index : *ndt_index;
-  const double fit_d = std::max(3.0 * voxel, 0.1 * radius);
-  // Verification at full resolution, on a fixed subset of about 4000 new points.
-  const KnnIndex base_full_index(base.points);
-  const std::vector<Eigen::Vector3f> sample = verification_sample(cloud_new);
-  const double plane_c = verification_scale(spacing, surface_noise(base_full_index, base), voxel);
   // The verification score of an alignment: the new scan's point-to-plane fit to the base.
   auto verify = [&](const Eigen::Isometry3d& T) {
     return plane_fit_quality(base_full_index, base, sample, T, plane_c, config.verification);

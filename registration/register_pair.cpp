@@ -200,6 +200,8 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
             r.message = "an axis was rejected (" + why + "); fusion on it fitted better than ICP (" +
                         std::to_string(q_fusion) + " against " + std::to_string(q_icp) + ")";
             r.status = "weak_axis";
+            if (q_fusion < config.min_fit)  // refused like every other answer that fits this little
+              refuse_poor_fit(r, q_fusion, config.min_fit, r.message + ", but it fits only {fit} (verification quality below {limit})");
             r.total_ms = ms_since(t0);
             return r;
           }

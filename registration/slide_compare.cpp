@@ -32,33 +32,46 @@ double wrap_angle(double a) {
 
 }  // namespace
 
+std::vector<double> hull_profile(const std::vector<float>& image, int rot_bins, int rad_bins) {
+  std::vector<double> p(static_cast<std::size_t>(rot_bins), std::numeric_limits<double>::quiet_NaN());
+  double total = 0;
+  for (float v : image) total += v;
+  if (!(total > 0)) return p;
+  // Rows are rotation bins; a row is occupied when it holds a quarter of a uniform row's mass.
+  const double min_mass = 0.25 * total / rot_bins;
+  for (int t = 0; t < rot_bins; ++t) {
+    const float* row = image.data() + static_cast<std::size_t>(t) * rad_bins;
+    double m = 0, mr = 0;
+    for (int r = 0; r < rad_bins; ++r) m += row[r], mr += row[r] * (r + 0.5);
+    if (m >= min_mass) p[static_cast<std::size_t>(t)] = mr / m;
+  }
+  return p;
+}
+
+double profile_difference(const std::vector<double>& a, const std::vector<double>& b, int shift) {
+  const int rot = static_cast<int>(a.size());
+  shift %= rot;
+  if (shift < 0) shift += rot;
+  constexpr double cap = 4.0;
+  double acc = 0.0;
+  int common = 0;
+  for (int t = 0; t < rot; ++t) {
+    const int ta = t - shift < 0 ? t - shift + rot : t - shift;
+    const double pa = a[static_cast<std::size_t>(ta)], pb = b[static_cast<std::size_t>(t)];
+    if (std::isnan(pa) || std::isnan(pb)) continue;
+    acc += std::min(std::abs(pa - pb), cap);
+    ++common;
+  }
+  if (common < rot / 4) return std::numeric_limits<double>::quiet_NaN();
+  return acc / (cap * common);
+}
+
 double image_difference(const std::vector<float>& a, const std::vector<float>& b, int rot_bins, int rad_bins,
                         SlideMetric metric, int shift) {
   shift %= rot_bins;
   if (shift < 0) shift += rot_bins;
-  if (metric == SlideMetric::Profile) {
-    // Rows are rotation bins; a row is occupied when it holds a quarter of a uniform row's mass.
-    double ta = 0, tb = 0;
-    for (float v : a) ta += v;
-    for (float v : b) tb += v;
-    if (!(ta > 0) || !(tb > 0)) return std::numeric_limits<double>::quiet_NaN();
-    const double min_a = 0.25 * ta / rot_bins, min_b = 0.25 * tb / rot_bins, cap = 4.0;
-    double acc = 0.0;
-    int common = 0;
-    for (int t = 0; t < rot_bins; ++t) {
-      int ta_row = t - shift;
-      if (ta_row < 0) ta_row += rot_bins;
-      const float* pa = a.data() + static_cast<std::size_t>(ta_row) * rad_bins;
-      const float* pb = b.data() + static_cast<std::size_t>(t) * rad_bins;
-      double ma = 0, mb = 0, ra = 0, rb = 0;
-      for (int r = 0; r < rad_bins; ++r) ma += pa[r], mb += pb[r], ra += pa[r] * (r + 0.5), rb += pb[r] * (r + 0.5);
-      if (ma < min_a || mb < min_b) continue;
-      acc += std::min(std::abs(ra / ma - rb / mb), cap);
-      ++common;
-    }
-    if (common < rot_bins / 4) return std::numeric_limits<double>::quiet_NaN();
-    return acc / (cap * common);
-  }
+  if (metric == SlideMetric::Profile)
+    return profile_difference(hull_profile(a, rot_bins, rad_bins), hull_profile(b, rot_bins, rad_bins), shift);
   double acc = 0.0, sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
   for (int t = 0; t < rot_bins; ++t) {
     int ta = t - shift;
@@ -101,23 +114,14 @@ std::optional<Eigen::Vector2d> profile_offset(const std::vector<float>& a, const
                                               int shift, double dr) {
   shift %= rot;
   if (shift < 0) shift += rot;
-  double ta = 0, tb = 0;
-  for (float v : a) ta += v;
-  for (float v : b) tb += v;
-  if (!(ta > 0) || !(tb > 0)) return std::nullopt;
-  // Rows as in the Profile metric: occupied when they hold a quarter of a uniform row's mass.
-  const double min_a = 0.25 * ta / rot, min_b = 0.25 * tb / rot;
+  const std::vector<double> pa = hull_profile(a, rot, rad), pb = hull_profile(b, rot, rad);
   std::vector<double> res, cth, sth;
   for (int t = 0; t < rot; ++t) {
-    int ta_row = t - shift;
-    if (ta_row < 0) ta_row += rot;
-    const float* pa = a.data() + static_cast<std::size_t>(ta_row) * rad;
-    const float* pb = b.data() + static_cast<std::size_t>(t) * rad;
-    double ma = 0, mb = 0, ra = 0, rb = 0;
-    for (int r = 0; r < rad; ++r) ma += pa[r], mb += pb[r], ra += pa[r] * (r + 0.5), rb += pb[r] * (r + 0.5);
-    if (ma < min_a || mb < min_b) continue;
+    const int ta = t - shift < 0 ? t - shift + rot : t - shift;
+    const double ra = pa[static_cast<std::size_t>(ta)], rb = pb[static_cast<std::size_t>(t)];
+    if (std::isnan(ra) || std::isnan(rb)) continue;
     const double th = (t + 0.5) * 2 * M_PI / rot;
-    res.push_back((rb / mb - ra / ma) * dr);
+    res.push_back((rb - ra) * dr);
     cth.push_back(std::cos(th));
     sth.push_back(std::sin(th));
   }
@@ -186,6 +190,31 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
   int n_levels = 1;
   for (const auto* set : {&base, &nw})
     for (const auto& im : set->images) n_levels = std::max(n_levels, static_cast<int>(im.levels.size()));
+  // The Profile metric compares hull profiles: each image's, at each blur level, computed once rather
+  // than for every offset and shift it meets (the same numbers, rot_bins times fewer operations).
+  const bool by_profile = config.metric == SlideMetric::Profile;
+  auto profiles_of = [&](const SlideImageSet& set) {
+    std::vector<std::vector<std::vector<double>>> p(set.images.size());
+    if (!by_profile) return p;
+    tbb::parallel_for(std::size_t{0}, set.images.size(), [&](std::size_t i) {
+      const SlideImage& im = set.images[i];
+      if (!im.valid) return;
+      p[i].resize(static_cast<std::size_t>(n_levels));
+      for (int l = 0; l < n_levels; ++l) p[i][static_cast<std::size_t>(l)] = hull_profile(im.at_level(l), rot, rad);
+    });
+    return p;
+  };
+  const auto profiles_new = profiles_of(nw), profiles_base = profiles_of(base);
+  // The difference of new image i and base image bi (both valid) at their matched level l.
+  auto indexed_difference = [&](int i, int bi, int l, int shift) {
+    if (!by_profile) return pair_difference(nw.images[i], base.images[bi], shift);
+    double d = profile_difference(profiles_new[i][l], profiles_base[bi][l], shift);
+    if (use_intensity)
+      d += config.intensity_weight *
+           image_difference(nw.images[i].intensity, base.images[bi].intensity, rot, rad, SlideMetric::MeanAbsolute, shift) /
+           (double(rot) * rad);
+    return d;
+  };
   // A global roll first: the best circular shift between the sums of all images of each scan. The
   // thesis assumes the roll between scans is small and searches d at theta = 0; pre-aligning the roll
   // keeps the d search sharp when the robot rolled more than a bin or two.
@@ -219,21 +248,22 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
   std::vector<double> level_sum(static_cast<std::size_t>(n_off) * n_levels, 0.0);
   std::vector<int> level_cnt(static_cast<std::size_t>(n_off) * n_levels, 0);
   std::vector<int> pairs(n_off, 0);
+  // fn(new index, base index, matched blur level) for every valid pair at offset index o.
   auto for_pairs = [&](int o, auto&& fn) {
     const int j = j_lo + o;
     const int i0 = std::max(0, -j), i1 = std::min(nn - 1, nb - 1 - j);
     for (int i = i0; i <= i1; ++i)
       if (nw.images[i].valid && base.images[i + j].valid)
-        fn(nw.images[i], base.images[i + j], std::max(nw.images[i].level, base.images[i + j].level));
+        fn(i, i + j, std::max(nw.images[i].level, base.images[i + j].level));
   };
   tbb::parallel_for(tbb::blocked_range<int>(0, n_off, 4), [&](const auto& range) {
     for (int o = range.begin(); o != range.end(); ++o) {
       int candidates = 0;
-      for_pairs(o, [&](const SlideImage&, const SlideImage&, int) { ++candidates; });
+      for_pairs(o, [&](int, int, int) { ++candidates; });
       if (candidates < min_pairs) continue;
       int valid = 0;
-      for_pairs(o, [&](const SlideImage& a, const SlideImage& b, int l) {
-        const double d = pair_difference(a, b, roll0);
+      for_pairs(o, [&](int i, int bi, int l) {
+        const double d = indexed_difference(i, bi, l, roll0);
         if (!std::isfinite(d)) return;  // nothing comparable in this pair (Profile: no common rows)
         level_sum[static_cast<std::size_t>(o) * n_levels + l] += d;
         level_cnt[static_cast<std::size_t>(o) * n_levels + l] += 1;
@@ -272,8 +302,8 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
           const int shift = k <= rot / 2 ? k : k - rot;
           double acc = 0.0;
           int valid = 0;
-          for_pairs(o, [&](const SlideImage& a, const SlideImage& b, int l) {
-            const double d = pair_difference(a, b, shift);
+          for_pairs(o, [&](int i, int bi, int l) {
+            const double d = indexed_difference(i, bi, l, shift);
             if (std::isfinite(d)) acc += d / background[l], ++valid;
           });
           if (valid >= min_pairs) score[o] = std::min(score[o], acc / valid);

@@ -102,6 +102,16 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
 double image_difference(const std::vector<float>& a, const std::vector<float>& b, int rot_bins, int rad_bins,
                         SlideMetric metric, int shift = 0);
 
+/// The hull profile of an image (the Profile metric's representation): per rotation row, the mean
+/// radial bin of its mass (bin centres at r + 0.5), NaN where the row holds less than a quarter of a
+/// uniform row's mass (unknown, not empty). All NaN for an empty image.
+std::vector<double> hull_profile(const std::vector<float>& image, int rot_bins, int rad_bins);
+
+/// The Profile metric between two hull profiles, `a` rotated by `shift` rows first (a'[t] = a[t - shift]):
+/// the mean of min(|a' - b|, 4 bins) / 4 over the rows occupied in both; NaN when fewer than a quarter of
+/// the rows are. image_difference(Profile) is this on the two images' profiles.
+double profile_difference(const std::vector<double>& a, const std::vector<double>& b, int shift = 0);
+
 /// The lateral offset between the axis points of two matched images (Algorithm 5's reference points
 /// assume the two axes pass through the same point of the cross-section; detected axes are off by
 /// centimetres to decimetres where the sections are partial). Per rotation bin t occupied in both,

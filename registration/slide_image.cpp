@@ -198,6 +198,11 @@ PolarCoordinates polar_about_axis(const NaturalAxis& axis, double s_m, const Eig
   return {theta, std::hypot(along_g, along_l)};
 }
 
+double slide_image_radius(const PointCloud& cloud, const AxisResult& axis_result, const SlideImageConfig& config) {
+  return config.max_radius_m > 0 ? config.max_radius_m
+                                 : derive_max_radius(cloud, axis_result.axis, axis_result.tunnel_radius_m);
+}
+
 SlideImageSet make_slide_images(const PointCloud& cloud, const AxisResult& axis_result, const SlideImageConfig& config) {
   const auto t0 = std::chrono::steady_clock::now();
   validate(config);
@@ -211,8 +216,7 @@ SlideImageSet make_slide_images(const PointCloud& cloud, const AxisResult& axis_
   set.rad_bins = config.rad_bins;
   set.box_spacing_m = config.box_spacing_m;
   set.box_length_m = config.box_length_m > 0 ? config.box_length_m : 2.0 * config.box_spacing_m;
-  set.max_radius_m = config.max_radius_m > 0 ? config.max_radius_m
-                                             : derive_max_radius(cloud, set.axis, axis_result.tunnel_radius_m);
+  set.max_radius_m = slide_image_radius(cloud, axis_result, config);
   set.reference_radius_m = axis_result.tunnel_radius_m > 0 ? axis_result.tunnel_radius_m : set.max_radius_m / 2.5;
   if (config.extend_axis_m != 0) {
     const double max_ext = config.extend_axis_m > 0 ? config.extend_axis_m : 30.0;

@@ -91,6 +91,11 @@ struct SlideImageSet {
 /// axis.
 SlideImageSet make_slide_images(const PointCloud& cloud, const AxisResult& axis_result, const SlideImageConfig& config);
 
+/// The largest radius make_slide_images bins for this scan and config: config.max_radius_m, or the
+/// derived one (2.5 x the axis result's tunnel radius, else 2.5 x the median point distance from it).
+/// Two scans compared must be binned with the same radius: derive it from the base, set it for both.
+double slide_image_radius(const PointCloud& cloud, const AxisResult& axis_result, const SlideImageConfig& config);
+
 /// The same images for the reversed axis, without recomputing: the boxes are placed symmetrically, so
 /// reversing the axis reverses their order and mirrors each image in theta (theta -> -theta).
 SlideImageSet reversed_slide_images(const SlideImageSet& set);

@@ -6,8 +6,10 @@
 
 #include <chrono>
 #include <cmath>
+#include <optional>
 
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_invoke.h>
 
 #include "geometry/error.hpp"
 #include "geometry/stopwatch.hpp"
@@ -119,12 +121,18 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     return result;
   }
 
-  // Both image sets must bin the same radius: derive it once, from the base.
+  // Both image sets must bin the same radius: derive it once, from the base. The two sets and the
+  // verification's nearest-neighbour index over the base are built side by side.
   SlideImageConfig icfg = config.images;
-  const SlideImageSet base_images = make_slide_images(base, base_axis, icfg);
-  icfg.max_radius_m = base_images.max_radius_m;
-  result.max_radius_m = base_images.max_radius_m;
-  const SlideImageSet forward = make_slide_images(cloud_new, new_axis, icfg);
+  icfg.max_radius_m = slide_image_radius(base, base_axis, config.images);
+  result.max_radius_m = icfg.max_radius_m;
+  SlideImageSet base_images, forward;
+  std::optional<KnnIndex> index;
+  tbb::parallel_invoke([&] { base_images = make_slide_images(base, base_axis, icfg); },
+                       [&] { forward = make_slide_images(cloud_new, new_axis, icfg); },
+                       [&] {
+                         if (config.verify) index.emplace(base.points);
+                       });
   SlideMatch best = compare_slide_images(base_images, forward, config.compare);
   const SlideImageSet* chosen = &forward;
   SlideImageSet backward;
@@ -219,14 +227,13 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     // Every hypothesis scored by the same full-resolution fit; a later one must fit clearly better
     // (by 0.02) to displace the curve's order.
     const auto t_verify = std::chrono::steady_clock::now();
-    const KnnIndex index(base.points);
     const std::vector<Eigen::Vector3f> sample = verification_sample(cloud_new);
     const double radius = base_axis.tunnel_radius_m > 0 ? base_axis.tunnel_radius_m : result.max_radius_m / 2.5;
     // Unrefined hypotheses are only as exact as the d search (about half a box spacing), so the fit is
     // judged at that scale at least: at the refinement's 3 cm a 5 cm-off true seed scores like a wrong
     // one. Simulated pairs under 10 cm, 3 cm -> half a box spacing (5 cm): tunnel seeds 1 / 2 / 7
     // 82 / 64 / 50 -> 82 / 68 / 75 %, mine 45 -> 55 %; hall 5 -> 5 % (its mean 250 -> 352 cm).
-    const double c_fine = verification_scale(base_axis.point_spacing_m, surface_noise(index, base),
+    const double c_fine = verification_scale(base_axis.point_spacing_m, surface_noise(*index, base),
                                              refinement_voxel(base_axis.point_spacing_m, radius));
     const double c = std::max(c_fine, 0.5 * base_images.box_spacing_m);
     // A polished hypothesis is as exact as the planes allow: scored at the fine scale.
@@ -237,8 +244,8 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     tbb::parallel_for(std::size_t{0}, result.hypotheses.size(), [&](std::size_t k) {
       const Eigen::Isometry3d& T = result.hypotheses[k].T_base_new;
       polished[k] =
-          config.polish_iterations > 0 ? polish_alignment(index, base, polish_points, T, c, config.polish_iterations) : T;
-      result.hypothesis_fit[k] = plane_fit_quality(index, base, sample, polished[k], c_score, config.verification);
+          config.polish_iterations > 0 ? polish_alignment(*index, base, polish_points, T, c, config.polish_iterations) : T;
+      result.hypothesis_fit[k] = plane_fit_quality(*index, base, sample, polished[k], c_score, config.verification);
     });
     // In the curve's order, but those that turn the robot round after those that do not (turns_around
     // in verification.hpp): a turnaround must fit clearly better to be chosen.
@@ -252,7 +259,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     result.hypothesis_chosen = static_cast<int>(best_k);
     // The answer's fit per point at the scale it was scored at (the share of the new scan that fits),
     // as fusion reports it: comparable across pairs, unlike an area-weighted selection score.
-    result.verification_quality = plane_fit_quality(index, base, sample, polished[best_k], c_score);
+    result.verification_quality = plane_fit_quality(*index, base, sample, polished[best_k], c_score);
     std::rotate(result.hypotheses.begin(), result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k),
                 result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k) + 1);
     result.new_axis_reversed = result.hypotheses.front().new_axis_reversed;

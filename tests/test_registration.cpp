@@ -344,6 +344,33 @@ SlideImageSet profile_images(int n, int roll_bins, std::uint64_t seed) {
 }
 }  // namespace
 
+TEST(SlideCompare, HullProfileAndItsDifferenceByHand) {
+  // 8 rotation rows x 4 radial bins. Rows 0-5 hold unit mass at radial bin t % 4 (profile t % 4 + 0.5);
+  // row 6 holds 0.1 (under a quarter of the mean row mass 6.1 / 8 = 0.76: unknown), row 7 nothing.
+  std::vector<float> a(8 * 4, 0.0f);
+  for (int t = 0; t < 6; ++t) a[t * 4 + t % 4] = 1.0f;
+  a[6 * 4 + 3] = 0.1f;
+  const std::vector<double> p = hull_profile(a, 8, 4);
+  ASSERT_EQ(p.size(), 8u);
+  for (int t = 0; t < 6; ++t) EXPECT_DOUBLE_EQ(p[t], t % 4 + 0.5) << t;
+  EXPECT_TRUE(std::isnan(p[6]) && std::isnan(p[7]));
+  // Two occupied rows split 1:3 between bins 0 and 2: mean radius 0.25 * 0.5 + 0.75 * 2.5 = 2.0.
+  std::vector<float> b(8 * 4, 0.0f);
+  for (int t = 0; t < 8; ++t) b[t * 4 + 0] = 0.25f, b[t * 4 + 2] = 0.75f;
+  const std::vector<double> q = hull_profile(b, 8, 4);
+  for (double v : q) EXPECT_DOUBLE_EQ(v, 2.0);
+  // Rows 0-5 in common: |0.5-2|, |1.5-2|, |2.5-2|, |3.5-2|, |0.5-2|, |1.5-2| = 1.5 + 0.5 + 0.5 + 1.5 + 1.5 + 0.5
+  // = 6, over 4 (the cap) x 6 rows.
+  EXPECT_DOUBLE_EQ(profile_difference(p, q), 6.0 / 24.0);
+  EXPECT_DOUBLE_EQ(image_difference(a, b, 8, 4, SlideMetric::Profile), 6.0 / 24.0);
+  // Shifted by 2 rows, a's rows 0-5 land on 2-7 (b is uniform: the same differences).
+  EXPECT_DOUBLE_EQ(profile_difference(p, q, 2), 6.0 / 24.0);
+  // Fewer than a quarter of the rows in common: NaN.
+  std::vector<double> sparse(8, std::numeric_limits<double>::quiet_NaN());
+  sparse[0] = 1.0;
+  EXPECT_TRUE(std::isnan(profile_difference(sparse, q)));
+}
+
 TEST(SlideCompare, RollWindowExcludesTheHalfTurnOfASymmetricSection) {
   // The new images are the base's rotated by 190 degrees: the roll back, -190 = 170 degrees, matches
   // them exactly, and -10 degrees all but the asymmetric rows. Searched over the full circle the roll is
@@ -714,6 +741,21 @@ TEST(SimulatedMine, RejectedAxisStillRegistersWhenItFitsBetterThanIcp) {
     std::printf("PAIR %zu fusion %.3f m (%s) %s\n", i, e, f.status.c_str(), f.message.c_str());
     EXPECT_LT(e, 0.10) << "pair " << i << ": " << f.status;
   }
+}
+
+TEST(SimulatedMine, WeakAxisAnswerThatFitsLittleIsRefused) {
+  // Seed 2's last pair (21 -> 22): the base's axis is rejected, fusion on its centreline fits 28% of the
+  // new scan, better than the ICP fallback (25%), and lands 1.6 m off. It was returned as registered
+  // (status weak_axis, the one path without the check): every answer below min_fit must be refused, this one too.
+  const SimulatedRun sim = simulate_run("mine", "--seed 2");
+  ASSERT_EQ(sim.T_world.size(), 23u);
+  const auto [base, nw, truth] = sim.pair(21);
+  const PairResult f = register_pair(base, nw, PairMethod::Fusion, PairConfig{});
+  const double e = mean_point_error(nw, f.T_base_new, truth);
+  std::printf("PAIR 21 fusion %.3f m (%s) fit %.2f\n", e, f.status.c_str(), f.verification_quality);
+  EXPECT_GT(e, 0.30) << "the premise: this pair's answer is wrong";
+  EXPECT_FALSE(f.registered) << f.status;
+  EXPECT_EQ(f.status, "poor_fit");
 }
 
 TEST(ThinScan, MergesOnlyPointsCloserThanTheFinestScale) {
