@@ -128,11 +128,13 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   result.max_radius_m = icfg.max_radius_m;
   SlideImageSet base_images, forward;
   std::optional<KnnIndex> index;
+  const auto t_images = std::chrono::steady_clock::now();
   tbb::parallel_invoke([&] { base_images = make_slide_images(base, base_axis, icfg); },
                        [&] { forward = make_slide_images(cloud_new, new_axis, icfg); },
                        [&] {
                          if (config.verify) index.emplace(base.points);
                        });
+  const double images_wall_ms = ms_since(t_images);
   SlideMatch best = compare_slide_images(base_images, forward, config.compare);
   const SlideImageSet* chosen = &forward;
   SlideImageSet backward;
@@ -161,7 +163,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   }
   result.base_axis_used = base_images.axis;
   result.new_axis_used = chosen->axis;
-  result.images_ms = base_images.build_ms + forward.build_ms + backward.build_ms;
+  result.images_ms = images_wall_ms + backward.build_ms;  // the side-by-side block's wall time
   result.compare_ms = best.compare_ms + other_match.compare_ms;  // both orientations
   result.match = best;
   if (!best.found) {

@@ -85,6 +85,8 @@ struct SlideRegistrationResult {
   double d_m = 0.0;                ///< d of the answer (the chosen hypothesis; match.d_m is the curve's best)
   double max_radius_m = 0.0;       ///< radius binned in both image sets
   NaturalAxis base_axis_used, new_axis_used;  ///< the axes the images were cut along (extended, oriented)
+  /// Wall times: images_ms covers both image sets and the verification's index over the base (built
+  /// side by side), compare_ms both orientations' comparisons.
   double images_ms = 0.0, compare_ms = 0.0, extract_ms = 0.0, verify_ms = 0.0, total_ms = 0.0;
   bool registered() const { return status == SlideStatus::ok || status == SlideStatus::ambiguous; }
 };
