@@ -190,7 +190,8 @@ Command add_register_command(CLI::App& root) {
             // Fewer than half of the new points fit: a small overlap (the simulated tunnel's turnaround
             // pair verifies at 0.28, its registrable pairs at 0.53 and up).
             const bool fused = method == PairMethod::Fusion || method == PairMethod::FusionNdt;
-            if (fused && r.registered && r.status != "icp_fallback" && r.verification_quality < 0.5)
+            const bool verified_slide = method == PairMethod::Slide && r.slide && r.slide->verification_quality >= 0;
+            if ((fused || verified_slide) && r.registered && r.status != "icp_fallback" && r.verification_quality < 0.5)
               std::cerr << "slidemap: warning: only " << std::lround(100 * r.verification_quality)
                         << "% of the new scan fits the base (verification quality): the overlap is small, check the "
                            "result\n";

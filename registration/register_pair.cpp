@@ -127,6 +127,7 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
     r.registered = s.registered();
     r.status = status_name(s.status);
     r.message = s.message;
+    if (s.verification_quality >= 0) r.verification_quality = s.verification_quality;
     // The same refusal as fusion's (min_fit, per point): slide's verified answers that fit below it are
     // the turnarounds and the wrong ones (simulated: correct pairs 0.49-0.87, refused 0.04-0.30).
     if (r.registered && s.verification_quality >= 0 && s.verification_quality < config.min_fit)

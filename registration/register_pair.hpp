@@ -59,7 +59,7 @@ struct PairResult {
   std::optional<IcpResult> refine;
   std::optional<DegeneracyReport> degeneracy;
   bool refinement_accepted = false;
-  double verification_quality = 0.0;   ///< fusion: point-to-plane verification score of the answer, [0, 1]
+  double verification_quality = 0.0;   ///< fusion, verified slide: the answer's fit per point, [0, 1]
   std::size_t hypotheses_tried = 0;    ///< fusion: slide hypotheses refined and verified
   std::size_t hypothesis_chosen = 0;
   bool prior_chosen = false;           ///< fusion: the initial guess verified better than every slide hypothesis

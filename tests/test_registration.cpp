@@ -664,6 +664,21 @@ SimulatedRun simulate_run(const std::string& world, const std::string& args) {
   return r;
 }
 
+/// Registers pair i of a simulated run with `method` and prints its point error against the truth.
+struct SimulatedPair {
+  PairResult result;
+  double error_m = 0.0;
+};
+SimulatedPair register_simulated(const SimulatedRun& sim, std::size_t i, PairMethod method) {
+  const auto [base, nw, truth] = sim.pair(i);
+  SimulatedPair p;
+  p.result = register_pair(base, nw, method, PairConfig{});
+  p.error_m = mean_point_error(nw, p.result.T_base_new, truth);
+  std::printf("PAIR %zu %s %.3f m (%s, fit %.2f) %s\n", i, method_name(method), p.error_m, p.result.status.c_str(),
+              p.result.verification_quality, p.result.message.c_str());
+  return p;
+}
+
 TEST(SimulatedTunnel, FusionBeatsIcpAgainstGroundTruth) {
   const SimulatedRun sim = simulate_run("tunnel", "--scans 5 --forward --seed 7");
   ASSERT_EQ(sim.T_world.size(), 5u);
@@ -701,11 +716,7 @@ TEST(SimulatedTunnel, SlideVerificationDoesNotTakeTheReversedScan) {
   // fine scale and by area, the true offset wins: slide alone must land under 30 cm.
   const SimulatedRun sim = simulate_run("tunnel", "--scans 3 --forward --seed 1");
   ASSERT_EQ(sim.T_world.size(), 3u);
-  const auto [base, nw, truth] = sim.pair(1);
-  const PairResult sl = register_pair(base, nw, PairMethod::Slide, PairConfig{});
-  const double e = mean_point_error(nw, sl.T_base_new, truth);
-  std::printf("slide pair 1: %.3f m (%s)\n", e, sl.status.c_str());
-  EXPECT_LT(e, 0.30);
+  EXPECT_LT(register_simulated(sim, 1, PairMethod::Slide).error_m, 0.30);
 }
 
 TEST(SimulatedHall, SymmetricCorridorIsNotRegisteredUpsideDownOrReversed) {
@@ -718,11 +729,8 @@ TEST(SimulatedHall, SymmetricCorridorIsNotRegisteredUpsideDownOrReversed) {
   const SimulatedRun sim = simulate_run("hall", "--scans 18 --seed 1");
   ASSERT_EQ(sim.T_world.size(), 18u);
   for (std::size_t i : {8u, 11u, 16u}) {
-    const auto [base, nw, truth] = sim.pair(i);
-    const PairResult f = register_pair(base, nw, PairMethod::Fusion, PairConfig{});
-    const double e = mean_point_error(nw, f.T_base_new, truth);
-    std::printf("PAIR %zu fusion %.3f m (%s)\n", i, e, f.status.c_str());
-    EXPECT_LT(e, 0.10) << "pair " << i << ": " << f.status;
+    const SimulatedPair f = register_simulated(sim, i, PairMethod::Fusion);
+    EXPECT_LT(f.error_m, 0.10) << "pair " << i << ": " << f.result.status;
   }
 }
 
@@ -733,29 +741,22 @@ TEST(SimulatedMine, RejectedAxisStillRegistersWhenItFitsBetterThanIcp) {
   // register them against the simulator's ground truth.
   const SimulatedRun sim = simulate_run("mine", "--scans 13 --seed 1");
   ASSERT_EQ(sim.T_world.size(), 13u);
-  PairConfig cfg;
   for (std::size_t i : {9u, 11u}) {
-    const auto [base, nw, truth] = sim.pair(i);
-    const PairResult f = register_pair(base, nw, PairMethod::Fusion, cfg);
-    const double e = mean_point_error(nw, f.T_base_new, truth);
-    std::printf("PAIR %zu fusion %.3f m (%s) %s\n", i, e, f.status.c_str(), f.message.c_str());
-    EXPECT_LT(e, 0.10) << "pair " << i << ": " << f.status;
+    const SimulatedPair f = register_simulated(sim, i, PairMethod::Fusion);
+    EXPECT_LT(f.error_m, 0.10) << "pair " << i << ": " << f.result.status;
   }
 }
 
 TEST(SimulatedMine, WeakAxisAnswerThatFitsLittleIsRefused) {
   // Seed 2's last pair (21 -> 22): the base's axis is rejected, fusion on its centreline fits 28% of the
   // new scan, better than the ICP fallback (25%), and lands 1.6 m off. It was returned as registered
-  // (status weak_axis, the one path without the check): every answer below min_fit must be refused, this one too.
+  // (status weak_axis, the one path without the check): every answer below min_fit is refused.
   const SimulatedRun sim = simulate_run("mine", "--seed 2");
   ASSERT_EQ(sim.T_world.size(), 23u);
-  const auto [base, nw, truth] = sim.pair(21);
-  const PairResult f = register_pair(base, nw, PairMethod::Fusion, PairConfig{});
-  const double e = mean_point_error(nw, f.T_base_new, truth);
-  std::printf("PAIR 21 fusion %.3f m (%s) fit %.2f\n", e, f.status.c_str(), f.verification_quality);
-  EXPECT_GT(e, 0.30) << "the premise: this pair's answer is wrong";
-  EXPECT_FALSE(f.registered) << f.status;
-  EXPECT_EQ(f.status, "poor_fit");
+  const SimulatedPair f = register_simulated(sim, 21, PairMethod::Fusion);
+  EXPECT_GT(f.error_m, 0.30) << "the premise: this pair's answer is wrong";
+  EXPECT_FALSE(f.result.registered) << f.result.status;
+  EXPECT_EQ(f.result.status, "poor_fit");
 }
 
 TEST(ThinScan, MergesOnlyPointsCloserThanTheFinestScale) {
