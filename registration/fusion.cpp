@@ -125,8 +125,9 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   const bool radius_known = base_axis.tunnel_radius_m > 0;
   auto run_slide = [&] { result.slide = register_slide(base, base_axis, cloud_new, new_axis, slide_config); };
   if (radius_known)
-    tbb::parallel_invoke(run_slide,
-                         [&] { prepare_refinement(side, base, base_axis, cloud_new, config, base_axis.tunnel_radius_m); });
+    tbb::parallel_invoke(run_slide, [&] {
+      prepare_refinement(side, base, base_axis, cloud_new, config, base_axis.tunnel_radius_m);
+    });
   else
     run_slide();
   result.T_base_new_slide = result.slide.T_base_new;
@@ -250,8 +251,10 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     order.resize(static_cast<std::size_t>(config.refine_hypotheses));
   // The refined seeds that turn the robot round (more than 90 degrees) go after those that do not, so
   // a turnaround must verify clearly better to be chosen (turns_around in verification.hpp).
-  std::stable_partition(order.begin(), order.end(),
-                        [&](const auto& o) { return !turns_around(result.slide.hypotheses[o.second].T_base_new, base_axis.axis.gravity()); });
+  const Eigen::Vector3d gravity = base_axis.axis.gravity();
+  std::stable_partition(order.begin(), order.end(), [&](const auto& o) {
+    return !turns_around(result.slide.hypotheses[o.second].T_base_new, gravity);
+  });
   std::vector<std::pair<Eigen::Isometry3d, std::optional<double>>> seeds;
   for (const auto& T : priors) seeds.emplace_back(T, std::nullopt);
   for (const auto& [neg_q, k] : order)  // a polished screening score is not the seed's own

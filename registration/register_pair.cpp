@@ -202,7 +202,8 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
                         std::to_string(q_fusion) + " against " + std::to_string(q_icp) + ")";
             r.status = "weak_axis";
             if (q_fusion < config.min_fit)  // refused like every other answer that fits this little
-              refuse_poor_fit(r, q_fusion, config.min_fit, r.message + ", but it fits only {fit} (verification quality below {limit})");
+              refuse_poor_fit(r, q_fusion, config.min_fit,
+                              r.message + ", but it fits only {fit} (verification quality below {limit})");
             r.total_ms = ms_since(t0);
             return r;
           }

@@ -175,13 +175,16 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
   const bool use_intensity = config.intensity_weight > 0 && !base.images.front().intensity.empty() &&
                              !nw.images.front().intensity.empty();
 
+  // The intensity channel's share of a pair's difference (0 without the channel).
+  auto intensity_term = [&](const SlideImage& a, const SlideImage& b, int shift) {
+    if (!use_intensity) return 0.0;
+    return config.intensity_weight * image_difference(a.intensity, b.intensity, rot, rad, SlideMetric::MeanAbsolute, shift) /
+           (double(rot) * rad);
+  };
   auto pair_difference = [&](const SlideImage& a, const SlideImage& b, int shift) {
     // Matched blur: both images at the coarser of their two blur levels.
-    double d = image_difference(a.at_level(b.level), b.at_level(a.level), rot, rad, config.metric, shift);
-    if (use_intensity)
-      d += config.intensity_weight * image_difference(a.intensity, b.intensity, rot, rad, SlideMetric::MeanAbsolute, shift) /
-           (double(rot) * rad);
-    return d;
+    return image_difference(a.at_level(b.level), b.at_level(a.level), rot, rad, config.metric, shift) +
+           intensity_term(a, b, shift);
   };
 
   // Offsets j: new image i meets base image i + j.
@@ -208,20 +211,18 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
   // The difference of new image i and base image bi (both valid) at their matched level l.
   auto indexed_difference = [&](int i, int bi, int l, int shift) {
     if (!by_profile) return pair_difference(nw.images[i], base.images[bi], shift);
-    double d = profile_difference(profiles_new[i][l], profiles_base[bi][l], shift);
-    if (use_intensity)
-      d += config.intensity_weight *
-           image_difference(nw.images[i].intensity, base.images[bi].intensity, rot, rad, SlideMetric::MeanAbsolute, shift) /
-           (double(rot) * rad);
-    return d;
+    return profile_difference(profiles_new[i][l], profiles_base[bi][l], shift) +
+           intensity_term(nw.images[i], base.images[bi], shift);
   };
   // A global roll first: the best circular shift between the sums of all images of each scan. The
   // thesis assumes the roll between scans is small and searches d at theta = 0; pre-aligning the roll
   // keeps the d search sharp when the robot rolled more than a bin or two.
   if (!(config.max_roll_deg > 0)) throw Error("slide compare", "max_roll_deg must be > 0");
   // The roll window in rotation bins: shifts -max_shift..max_shift (the whole circle when it covers it).
-  const int max_shift = config.max_roll_deg >= 180 ? rot / 2
-                                                   : std::min(rot / 2, static_cast<int>(std::floor(config.max_roll_deg / 360.0 * rot + 1e-9)));
+  const int max_shift =
+      config.max_roll_deg >= 180
+          ? rot / 2
+          : std::min(rot / 2, static_cast<int>(std::floor(config.max_roll_deg / 360.0 * rot + 1e-9)));
   const bool full_circle = 2 * max_shift + 1 >= rot;
   auto in_window = [&](int k) {  // k in [0, rot): is its signed shift inside the window?
     const int s = k <= rot / 2 ? k : k - rot;
