@@ -225,7 +225,8 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     return result;
   }
   result.extract_ms = ms_since(t_extract);
-  if (config.verify && result.hypotheses.size() > 1) {
+  // A single hypothesis is verified too: its fit is what min_fit refuses on.
+  if (config.verify) {
     // Every hypothesis scored by the same full-resolution fit; a later one must fit clearly better
     // (by 0.02) to displace the curve's order.
     const auto t_verify = std::chrono::steady_clock::now();
