@@ -3,6 +3,8 @@
 // hand-made centerline topology, merge of shards against an unsharded run, and a tiny end-to-end run
 // of every experiment, its numbers checked against the simulated ground truth.
 #include <gtest/gtest.h>
+
+#include "tests/temp_root.hpp"
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -40,7 +42,7 @@ std::string run(const std::string& cmd, int* code) {
 std::string slidemap_cmd(const std::string& args) { return std::string(SLIDEMAP_BINARY) + " " + args; }
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("slidemap_test_experiments_" + std::to_string(getpid())) / name;
+  const fs::path d = slidemap::testing::process_temp_root("experiments") / name;
   fs::remove_all(d);
   fs::create_directories(d);
   return d;

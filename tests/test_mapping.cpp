@@ -3,6 +3,8 @@
 // wrong closure, whole-sequence mapping of a short simulated tunnel (ATE with and without loop
 // closure), resume after a kill, the PNG encoder's checksums, and clean errors on bad input.
 #include <gtest/gtest.h>
+
+#include "tests/temp_root.hpp"
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -45,7 +47,7 @@ std::string run(const std::string& cmd, int* code) {
 }
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("slidemap_test_mapping_" + std::to_string(getpid())) / name;
+  const fs::path d = slidemap::testing::process_temp_root("mapping") / name;
   fs::create_directories(d);
   return d;
 }

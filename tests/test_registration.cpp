@@ -2,6 +2,8 @@
 // registration/: ICP and degeneracy analysis against analytic scenes with known transforms.
 #include <gtest/gtest.h>
 
+#include "tests/temp_root.hpp"
+
 #include <cmath>
 #include <random>
 
@@ -610,8 +612,7 @@ double mean_point_error(const PointCloud& cloud, const Eigen::Isometry3d& est, c
 }
 
 std::filesystem::path temp_dir(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("slidemap_test_registration_" + std::to_string(getpid())) / name;  // one per test process
+  const auto dir = slidemap::testing::process_temp_root("registration") / name;
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;

@@ -5,6 +5,8 @@
 #include <unistd.h>
 
 #include <gtest/gtest.h>
+
+#include "tests/temp_root.hpp"
 #include <tbb/global_control.h>
 
 #include <Eigen/Eigenvalues>
@@ -119,7 +121,7 @@ int run_cli(const std::string& args, std::string* err = nullptr) {
 }
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("slidemap_test_sim_" + std::to_string(getpid())) / name;
+  const fs::path p = slidemap::testing::process_temp_root("sim") / name;
   fs::remove_all(p);
   fs::create_directories(p.parent_path());
   return p;
