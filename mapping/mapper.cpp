@@ -232,7 +232,9 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
     double path_m = 0.0;
     for (std::size_t a = j; a < i; ++a) path_m += (T[a + 1].translation() - T[a].translation()).norm();
     const double allowed = config.loop_max_disagreement_m + config.loop_drift_per_m * path_m;
-    if (e.registered && e.status == "ok" && e.quality >= loop_min_q && disagreement <= allowed) {
+    const double turn_deg = Eigen::AngleAxisd(T_est.linear().transpose() * e.T_base_scan.linear()).angle() * 180.0 / M_PI;
+    if (e.registered && e.status == "ok" && e.quality >= loop_min_q && disagreement <= allowed &&
+        turn_deg <= config.loop_max_rotation_disagreement_deg) {
       e.used = true;
       accepted.push_back(out.edges.size() - 1);
     }

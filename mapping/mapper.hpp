@@ -73,6 +73,9 @@ struct MapConfig {
   /// A slid closure in a tunnel is off by a repetition of the hull, metres; a true one by the drift.
   double loop_max_disagreement_m = 0.3;
   double loop_drift_per_m = 0.01;
+  /// ... and in rotation within this (degrees): the chain's heading drifts by degrees, a closure
+  /// matched the wrong way round (the way out against the way back) is off by 180.
+  double loop_max_rotation_disagreement_deg = 30.0;
   double loop_rotation_scale = 20.0;    ///< a closure's rotation sigma is this many times looser
   PoseGraphConfig graph;
   double sigma_translation_m = 0.05;    ///< pose-graph sigmas of an edge of quality 1 (scaled by 1/quality)

@@ -249,11 +249,15 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   std::stable_sort(order.begin(), order.end());
   if (config.refine_hypotheses > 0 && order.size() > static_cast<std::size_t>(config.refine_hypotheses))
     order.resize(static_cast<std::size_t>(config.refine_hypotheses));
-  // The refined seeds that turn the robot round (more than 90 degrees) go after those that do not, so
-  // a turnaround must verify clearly better to be chosen (turns_around in verification.hpp).
+  // The refined seeds that turn the robot round (more than 90 degrees) from the expected motion go
+  // after those that do not, so such a turn must verify clearly better to be chosen (turns_around in
+  // verification.hpp). The expected motion is the first prior when there is one (the mapper's
+  // prediction: at a loop closure between the way out and the way back it is itself a turnaround),
+  // else no turn.
   const Eigen::Vector3d gravity = base_axis.axis.gravity();
+  const Eigen::Isometry3d expected_inv = priors.empty() ? Eigen::Isometry3d::Identity() : priors.front().inverse();
   std::stable_partition(order.begin(), order.end(), [&](const auto& o) {
-    return !turns_around(result.slide.hypotheses[o.second].T_base_new, gravity);
+    return !turns_around(expected_inv * result.slide.hypotheses[o.second].T_base_new, gravity);
   });
   std::vector<std::pair<Eigen::Isometry3d, std::optional<double>>> seeds;
   for (const auto& T : priors) seeds.emplace_back(T, std::nullopt);
