@@ -120,6 +120,9 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
     r.axis_timings.assess_ms += a->timings.assess_ms;
     r.axis_timings.total_ms += a->timings.total_ms;
   }
+  // Every answer whose fit was verified is refused below min_fit, whichever path produced it: the
+  // path sets the refusal's message ("{fit}" and "{limit}" filled in by refuse_poor_fit).
+  std::string refusal;
   if (method == PairMethod::Slide) {
     SlideRegistrationConfig sc = config.fusion.slide;
     SlideRegistrationResult s = register_slide(base, r.base_axis, cloud_new, r.new_axis, sc);
@@ -127,12 +130,12 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
     r.registered = s.registered();
     r.status = status_name(s.status);
     r.message = s.message;
-    if (s.verification_quality >= 0) r.verification_quality = s.verification_quality;
-    // The same refusal as fusion's (min_fit, per point): slide's verified answers that fit below it are
-    // the turnarounds and the wrong ones (simulated: correct pairs 0.49-0.87, refused 0.04-0.30).
-    if (r.registered && s.verification_quality >= 0 && s.verification_quality < config.min_fit)
-      refuse_poor_fit(r, s.verification_quality, config.min_fit,
-                      "only {fit} fits the base at the slide answer (verification quality below {limit})");
+    // Slide's verified answers that fit below min_fit are the turnarounds and the wrong ones
+    // (simulated: correct pairs 0.49-0.87, refused 0.04-0.30).
+    if (s.verification_quality >= 0) {
+      r.verification_quality = s.verification_quality;
+      refusal = "only {fit} fits the base at the slide answer (verification quality below {limit})";
+    }
     r.slide = std::move(s);
   } else {
     FusionConfig fc = config.fusion;
@@ -189,6 +192,7 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
       const double q_icp = icp.registered && !base.empty() && !cloud_new.empty() ? fit_of(icp.T_base_new) : 0.0;
       const bool weak = r.status == "no_axis" && config.weak_axis_fallback && r.base_axis.axis.size() >= 2 &&
                         r.new_axis.axis.size() >= 2;
+      bool weak_taken = false;
       if (weak) {
         AxisResult b = r.base_axis, n = r.new_axis;
         b.status = n.status = AxisStatus::ok;
@@ -201,29 +205,29 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
             r.message = "an axis was rejected (" + why + "); fusion on it fitted better than ICP (" +
                         std::to_string(q_fusion) + " against " + std::to_string(q_icp) + ")";
             r.status = "weak_axis";
-            if (q_fusion < config.min_fit)  // refused like every other answer that fits this little
-              refuse_poor_fit(r, q_fusion, config.min_fit,
-                              r.message + ", but it fits only {fit} (verification quality below {limit})");
-            r.total_ms = ms_since(t0);
-            return r;
+            refusal = r.message + ", but it fits only {fit} (verification quality below {limit})";
+            weak_taken = true;
           }
         }
       }
-      r.T_base_new = icp.T_base_new;
-      r.registered = icp.registered;
-      r.verification_quality = q_icp;
-      r.message = "slide images failed (" + why + "); fell back to ICP from " + (init ? "the initial guess" : "identity");
-      r.status = "icp_fallback";
-      r.refine = icp.refine;
-      r.degeneracy = icp.degeneracy;
-      if (r.registered && q_icp < config.min_fit)
-        refuse_poor_fit(r, q_icp, config.min_fit, r.message + ", which fits only {fit} (verification quality below {limit})");
-    } else if (r.verification_quality < config.min_fit) {
-      refuse_poor_fit(r, r.verification_quality, config.min_fit,
-                      "only {fit} fits the base after fusion (verification quality below {limit}): too little "
-                      "overlap, or no alignment found");
+      if (!weak_taken) {
+        r.T_base_new = icp.T_base_new;
+        r.registered = icp.registered;
+        r.verification_quality = q_icp;
+        r.message =
+            "slide images failed (" + why + "); fell back to ICP from " + (init ? "the initial guess" : "identity");
+        r.status = "icp_fallback";
+        r.refine = icp.refine;
+        r.degeneracy = icp.degeneracy;
+        refusal = r.message + ", which fits only {fit} (verification quality below {limit})";
+      }
+    } else {
+      refusal = "only {fit} fits the base after fusion (verification quality below {limit}): too little overlap, "
+                "or no alignment found";
     }
   }
+  if (r.registered && !refusal.empty() && r.verification_quality < config.min_fit)
+    refuse_poor_fit(r, r.verification_quality, config.min_fit, refusal);
   r.total_ms = ms_since(t0);
   return r;
 }

@@ -218,15 +218,10 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
   // thesis assumes the roll between scans is small and searches d at theta = 0; pre-aligning the roll
   // keeps the d search sharp when the robot rolled more than a bin or two.
   if (!(config.max_roll_deg > 0)) throw Error("slide compare", "max_roll_deg must be > 0");
-  // The roll window in rotation bins: shifts -max_shift..max_shift (the whole circle when it covers it).
-  const int max_shift =
-      config.max_roll_deg >= 180
-          ? rot / 2
-          : std::min(rot / 2, static_cast<int>(std::floor(config.max_roll_deg / 360.0 * rot + 1e-9)));
-  const bool full_circle = 2 * max_shift + 1 >= rot;
+  // The roll window in rotation bins: signed shifts -max_shift..max_shift (180 degrees or more: all).
+  const int max_shift = std::min(rot / 2, static_cast<int>(std::floor(config.max_roll_deg / 360.0 * rot + 1e-9)));
   auto in_window = [&](int k) {  // k in [0, rot): is its signed shift inside the window?
-    const int s = k <= rot / 2 ? k : k - rot;
-    return full_circle || std::abs(s) <= max_shift;
+    return std::abs(k <= rot / 2 ? k : k - rot) <= max_shift;
   };
   int roll0 = 0;
   if (config.prealign_roll) {

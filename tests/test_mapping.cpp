@@ -237,6 +237,15 @@ TEST(UpAndBackTunnel, DemoSequenceMapsAgainstGroundTruth) {
   std::cout << "ATE chain " << odo.ate.rmse << " m, with loop closure " << lc.ate.rmse << " m\n";
   EXPECT_LT(odo.ate.rmse, 0.10);
   EXPECT_LT(lc.ate.rmse, 0.10);
+  // Every closure used agrees with the true relative rotation (its candidates pair the way out with
+  // the way back, 180 degrees apart: closures matched the wrong way round were accepted before the
+  // rotation gate, 0 instead of 180 degrees).
+  for (const EdgeRecord& e : r.edges) {
+    if (!e.loop || !e.used) continue;
+    const Eigen::Isometry3d truth = gt[e.base].inverse() * gt[e.scan];
+    EXPECT_LT(Eigen::AngleAxisd(truth.linear().transpose() * e.T_base_scan.linear()).angle() * 180 / M_PI, 30.0)
+        << "closure " << e.base << " -> " << e.scan;
+  }
   fs::remove_all(sim.dir);
 }
 

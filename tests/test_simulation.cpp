@@ -2,7 +2,6 @@
 // simulation/: ray casting against analytic worlds (cylinder, box), ground-truth consistency of a scan
 // sequence, determinism, nodder ghosting, world sanity (closed, centerline in free space, realistic
 // dimensions), the survey world, and the `slidemap simulate` command line.
-#include <unistd.h>
 
 #include <gtest/gtest.h>
 
@@ -109,10 +108,11 @@ std::string read_file(const fs::path& p) {
 }
 
 int run_cli(const std::string& args, std::string* err = nullptr) {
-  // One log per test process and call: std::rand() alone repeats across the processes ctest runs in parallel.
+  // One log per call, in this test process's own folder (ctest runs processes in parallel).
   static int calls = 0;
-  const fs::path log = fs::temp_directory_path() /
-                       ("slidemap_sim_cli_" + std::to_string(getpid()) + "_" + std::to_string(calls++) + ".log");
+  const fs::path root = slidemap::testing::process_temp_root("sim");
+  fs::create_directories(root);
+  const fs::path log = root / ("cli_" + std::to_string(calls++) + ".log");
   const std::string cmd = std::string(SLIDEMAP_BINARY) + " " + args + " >" + log.string() + " 2>&1";
   const int rc = std::system(cmd.c_str());
   if (err) *err = read_file(log);
