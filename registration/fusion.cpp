@@ -74,7 +74,7 @@ struct RefineSide {
   NdtConfig ndt;
   std::optional<IcpTarget> icp_target;  ///< ICP's base side (tree, normals, spacing), shared by every hypothesis
   std::optional<KnnIndex> ndt_index;    ///< NDT builds its own grid; this serves the overlap fit
-  std::optional<KnnIndex> full_index;   ///< the full-resolution base, for the verification
+  std::optional<SurfacePlanes> full_index;  ///< the full-resolution base, for the verification
   std::vector<Eigen::Vector3f> sample;  ///< about 4000 new points, for the verification
 };
 
@@ -94,9 +94,9 @@ void prepare_refinement(RefineSide& side, const PointCloud& base, const AxisResu
   if (config.refine == RefineMethod::Icp && side.base_ds.size() >= 3) side.icp_target.emplace(side.base_ds, side.icp);
   else side.ndt_index.emplace(side.base_ds.points);
   side.fit_d = std::max(3.0 * side.voxel, 0.1 * radius);
-  side.full_index.emplace(base.points);
+  side.full_index.emplace(base);
   side.sample = verification_sample(cloud_new);
-  side.plane_c = verification_scale(spacing, surface_noise(*side.full_index, base), side.voxel);
+  side.plane_c = verification_scale(spacing, surface_noise(*side.full_index), side.voxel);
 }
 
 }  // namespace
@@ -149,7 +149,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   const NdtConfig& ndt = side.ndt;
   const std::optional<IcpTarget>& icp_target = side.icp_target;
   const KnnIndex& base_index = icp_target ? icp_target->index : *side.ndt_index;
-  const KnnIndex& base_full_index = *side.full_index;
+  const SurfacePlanes& base_full_index = *side.full_index;
   const std::vector<Eigen::Vector3f>& sample = side.sample;
   const double fit_d = side.fit_d, plane_c = side.plane_c;
 
@@ -158,7 +158,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   for (const auto& p : base_ds.points) yb.push_back(R_norm * p.cast<double>());
   // The verification score of an alignment: the new scan's point-to-plane fit to the base.
   auto verify = [&](const Eigen::Isometry3d& T) {
-    return plane_fit_quality(base_full_index, base, sample, T, plane_c, config.verification);
+    return plane_fit_quality(base_full_index, sample, T, plane_c, config.verification);
   };
 
   struct Trial {
@@ -241,7 +241,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   const double polish_c = std::max(plane_c, 0.5 * config.slide.images.box_spacing_m);
   tbb::parallel_for(std::size_t{0}, order.size(), [&](std::size_t k) {
     const Eigen::Isometry3d& T = result.slide.hypotheses[k].T_base_new;
-    order[k] = {-verify(polish ? polish_alignment(base_full_index, base, polish_points, T, polish_c,
+    order[k] = {-verify(polish ? polish_alignment(base_full_index, polish_points, T, polish_c,
                                                   config.slide.polish_iterations)
                                : T),
                 k};
@@ -305,9 +305,9 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // overlap-only refinement may trade a little fit for a better near field (simulated tunnel pair
   // 17 -> 18: area-weighted 0.54 -> 0.51 while the refinement moved 3 cm and stayed right).
   const bool per_point = config.verification.weighting == FitWeighting::Points && !config.verification.sparse_base_hits;
-  const double q_seed = per_point ? t.quality_init : plane_fit_quality(base_full_index, base, sample, t.T_init, plane_c);
+  const double q_seed = per_point ? t.quality_init : plane_fit_quality(base_full_index, sample, t.T_init, plane_c);
   const double q_refined =
-      per_point ? t.quality : plane_fit_quality(base_full_index, base, sample, result.refine.T_base_new, plane_c);
+      per_point ? t.quality : plane_fit_quality(base_full_index, sample, result.refine.T_base_new, plane_c);
   const bool fits_better = q_refined >= q_seed - 0.01;
   if (!result.refine.converged && result.refine.status == "too_few_correspondences") {
     result.status = "slide_only";

@@ -176,18 +176,18 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
       // a short view) still has its centreline; fusion on it is one more answer, and the full-resolution
       // fit chooses between it and the ICP fallback.
       // The fit of an answer at full resolution, as the fusion verifies its hypotheses.
-      std::optional<KnnIndex> index;
+      std::optional<SurfacePlanes> index;
       std::vector<Eigen::Vector3f> sample;
       double c = 0.0;
       auto fit_of = [&](const Eigen::Isometry3d& T) {
         if (!index) {
-          index.emplace(base.points);
+          index.emplace(base);
           sample = verification_sample(cloud_new);
           const double spacing = r.base_axis.point_spacing_m;
           const double radius = r.base_axis.tunnel_radius_m > 0 ? r.base_axis.tunnel_radius_m : 1.0;
-          c = verification_scale(spacing, surface_noise(*index, base), refinement_voxel(spacing, radius));
+          c = verification_scale(spacing, surface_noise(*index), refinement_voxel(spacing, radius));
         }
-        return plane_fit_quality(*index, base, sample, T, c);
+        return plane_fit_quality(*index, sample, T, c);
       };
       const double q_icp = icp.registered && !base.empty() && !cloud_new.empty() ? fit_of(icp.T_base_new) : 0.0;
       const bool weak = r.status == "no_axis" && config.weak_axis_fallback && r.base_axis.axis.size() >= 2 &&

@@ -127,12 +127,12 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   icfg.max_radius_m = slide_image_radius(base, base_axis, config.images);
   result.max_radius_m = icfg.max_radius_m;
   SlideImageSet base_images, forward;
-  std::optional<KnnIndex> index;
+  std::optional<SurfacePlanes> index;
   const auto t_images = std::chrono::steady_clock::now();
   tbb::parallel_invoke([&] { base_images = make_slide_images(base, base_axis, icfg); },
                        [&] { forward = make_slide_images(cloud_new, new_axis, icfg); },
                        [&] {
-                         if (config.verify) index.emplace(base.points);
+                         if (config.verify) index.emplace(base);
                        });
   const double images_wall_ms = ms_since(t_images);
   SlideMatch best = compare_slide_images(base_images, forward, config.compare);
@@ -236,7 +236,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     // judged at that scale at least: at the refinement's 3 cm a 5 cm-off true seed scores like a wrong
     // one. Simulated pairs under 10 cm, 3 cm -> half a box spacing (5 cm): tunnel seeds 1 / 2 / 7
     // 82 / 64 / 50 -> 82 / 68 / 75 %, mine 45 -> 55 %; hall 5 -> 5 % (its mean 250 -> 352 cm).
-    const double c_fine = verification_scale(base_axis.point_spacing_m, surface_noise(*index, base),
+    const double c_fine = verification_scale(base_axis.point_spacing_m, surface_noise(*index),
                                              refinement_voxel(base_axis.point_spacing_m, radius));
     const double c = std::max(c_fine, 0.5 * base_images.box_spacing_m);
     // A polished hypothesis is as exact as the planes allow: scored at the fine scale.
@@ -247,8 +247,8 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     tbb::parallel_for(std::size_t{0}, result.hypotheses.size(), [&](std::size_t k) {
       const Eigen::Isometry3d& T = result.hypotheses[k].T_base_new;
       polished[k] =
-          config.polish_iterations > 0 ? polish_alignment(*index, base, polish_points, T, c, config.polish_iterations) : T;
-      result.hypothesis_fit[k] = plane_fit_quality(*index, base, sample, polished[k], c_score, config.verification);
+          config.polish_iterations > 0 ? polish_alignment(*index, polish_points, T, c, config.polish_iterations) : T;
+      result.hypothesis_fit[k] = plane_fit_quality(*index, sample, polished[k], c_score, config.verification);
     });
     // In the curve's order, but those that turn the robot round after those that do not (turns_around
     // in verification.hpp): a turnaround must fit clearly better to be chosen.
@@ -262,7 +262,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     result.hypothesis_chosen = static_cast<int>(best_k);
     // The answer's fit per point at the scale it was scored at (the share of the new scan that fits),
     // as fusion reports it: comparable across pairs, unlike an area-weighted selection score.
-    result.verification_quality = plane_fit_quality(*index, base, sample, polished[best_k], c_score);
+    result.verification_quality = plane_fit_quality(*index, sample, polished[best_k], c_score);
     std::rotate(result.hypotheses.begin(), result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k),
                 result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k) + 1);
     result.new_axis_reversed = result.hypotheses.front().new_axis_reversed;

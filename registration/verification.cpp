@@ -8,15 +8,13 @@
 namespace slidemap {
 
 namespace {
-
-/// The PCA plane of the points `nn` of `cloud`: their mean, the unit normal (smallest eigenvector) and
-/// the RMS distance of the points from the plane.
-struct LocalPlane {
-  Eigen::Vector3d mean, normal;
-  double rms = 0.0;
-};
-LocalPlane local_plane(const PointCloud& cloud, const std::vector<Neighbor>& nn) {
-  LocalPlane plane;
+constexpr std::size_t kPlaneNeighbours = 10;
+/// The PCA plane of the base points `nn`, as SurfacePlanes::plane computes it.
+SurfacePlanes::Plane local_plane(const PointCloud& cloud, const std::vector<Neighbor>& nn) {
+  SurfacePlanes::Plane plane;
+  plane.valid = nn.size() >= 5;
+  if (!nn.empty()) plane.reach2 = nn.back().squared_distance_m2;
+  if (!plane.valid) return plane;
   plane.mean = Eigen::Vector3d::Zero();
   for (const auto& q : nn) plane.mean += cloud.points[q.index].cast<double>();
   plane.mean /= double(nn.size());
@@ -30,12 +28,27 @@ LocalPlane local_plane(const PointCloud& cloud, const std::vector<Neighbor>& nn)
   plane.rms = std::sqrt(std::max(es.eigenvalues()(0), 0.0) / double(nn.size()));
   return plane;
 }
-
 }  // namespace
 
-double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
+
+SurfacePlanes::SurfacePlanes(const PointCloud& base)
+    : cloud_(&base), index_(base.points), planes_(base.size()), state_(new std::atomic<std::uint8_t>[base.size()]()) {}
+
+SurfacePlanes::Plane SurfacePlanes::plane(std::size_t i) const {
+  if (state_[i].load(std::memory_order_acquire) == 2) return planes_[i];
+  // A pure function of i: a thread that loses the race to store it returns its own copy, the same numbers.
+  const Plane plane = local_plane(*cloud_, index_.knn(cloud_->points[i].cast<double>(), kPlaneNeighbours));
+  std::uint8_t expected = 0;
+  if (state_[i].compare_exchange_strong(expected, 1, std::memory_order_acq_rel)) {
+    planes_[i] = plane;
+    state_[i].store(2, std::memory_order_release);
+  }
+  return plane;
+}
+
+double plane_fit_quality(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
                          const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options) {
-  if (sample.empty()) return 0.0;
+  if (sample.empty() || base.cloud().empty()) return 0.0;
   double cost = 0.0, weight_sum = 0.0;
   for (const auto& pf : sample) {
     double w = 1.0;
@@ -44,7 +57,10 @@ double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const st
       case FitWeighting::Area: w = double(pf.squaredNorm()); break;  // the new sensor is the frame origin
     }
     const Eigen::Vector3d p = T * pf.cast<double>();
-    const auto nn = index.knn(p, 10);
+    // The score's planes are the query's own (its 10 nearest base points): the nearest base point's
+    // cached plane is as good for the polish's steps but, a spacing away on a sparse base, scores
+    // lower and separates hypotheses less (simulated hall: fits 0.04 lower, pair 16 -> 17 reversed).
+    const auto nn = base.index().knn(p, kPlaneNeighbours);
     double r2 = c * c;
     bool hit = nn.size() >= 5 && nn.front().squared_distance_m2 <= 9.0 * c * c;
     if (!hit && options.sparse_base_hits && nn.size() >= 5) {
@@ -53,7 +69,7 @@ double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const st
       hit = nn.front().squared_distance_m2 <= spacing2;
     }
     if (hit) {
-      const LocalPlane plane = local_plane(base, nn);
+      const SurfacePlanes::Plane plane = local_plane(base.cloud(), nn);
       const double r = plane.normal.dot(p - plane.mean);
       r2 = std::min(r * r, c * c);
     }
@@ -63,19 +79,20 @@ double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const st
   return weight_sum > 0.0 ? 1.0 - cost / (c * c * weight_sum) : 0.0;
 }
 
-Eigen::Isometry3d polish_alignment(const KnnIndex& index, const PointCloud& base,
-                                   const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T0, double c,
-                                   int iterations) {
+Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
+                                   const Eigen::Isometry3d& T0, double c, int iterations) {
   Eigen::Isometry3d T = T0;
+  if (base.cloud().empty()) return T;
   for (int it = 0; it < iterations; ++it) {
     Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
     std::size_t used = 0;
     for (const auto& pf : sample) {
       const Eigen::Vector3d q = T * pf.cast<double>();
-      const auto nn = index.knn(q, 10);
-      if (nn.size() < 5 || nn.front().squared_distance_m2 > 9.0 * c * c) continue;
-      const LocalPlane plane = local_plane(base, nn);
+      const auto nb = base.index().nearest_within(q, 3.0 * c);
+      if (!nb) continue;
+      const SurfacePlanes::Plane plane = base.plane(nb->index);
+      if (!plane.valid) continue;
       const double r = plane.normal.dot(q - plane.mean);
       const double w = 1.0 / (1.0 + (r * r) / (c * c));
       // Left perturbation q -> q + w x q + t: dr = n . t + (q x n) . w.
@@ -116,12 +133,12 @@ std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& s
   return out;
 }
 
-double surface_noise(const KnnIndex& index, const PointCloud& cloud, std::size_t n) {
+double surface_noise(const SurfacePlanes& cloud, std::size_t n) {
   std::vector<double> rms;
-  for (const auto& pf : verification_sample(cloud, n)) {
-    const auto nn = index.knn(pf.cast<double>(), 10);
-    if (nn.size() >= 5) rms.push_back(local_plane(cloud, nn).rms);
-  }
+  const std::size_t size = cloud.cloud().size();
+  const std::size_t stride = std::max<std::size_t>(1, size / std::max<std::size_t>(1, n));  // verification_sample's
+  for (std::size_t i = 0; i < size; i += stride)
+    if (const auto plane = cloud.plane(i); plane.valid) rms.push_back(plane.rms);
   if (rms.empty()) return 0.0;
   std::nth_element(rms.begin(), rms.begin() + static_cast<std::ptrdiff_t>(rms.size() / 2), rms.end());
   return rms[rms.size() / 2];

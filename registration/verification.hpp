@@ -6,11 +6,40 @@
 /// by the Fusion algorithm to choose among refined hypotheses, and by slide image registration to
 /// choose among the d curve's minima.
 #include <Eigen/Geometry>
+#include <atomic>
+#include <cstdint>
+#include <memory>
 #include <vector>
 #include "geometry/knn_search.hpp"
 #include "geometry/point_cloud.hpp"
 
 namespace slidemap {
+
+/// The base side of a verification: a nearest-neighbour index over the base's points and each base
+/// point's local plane (PCA of its 10 nearest points, itself included), computed on first use and
+/// shared by every later query, hypothesis and thread. The polish judges a query point by the plane of
+/// its nearest base point: one nearest-neighbour search per query instead of a 10-NN search and a PCA
+/// (as ICP's point-to-plane targets are). Keeps a reference to `base`, which must outlive it.
+class SurfacePlanes {
+ public:
+  explicit SurfacePlanes(const PointCloud& base);
+  struct Plane {
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero(), normal = Eigen::Vector3d::UnitZ();
+    double rms = 0.0;       ///< RMS distance of the neighbours from the plane (m)
+    double reach2 = 0.0;    ///< squared distance of the 10th neighbour (m^2)
+    bool valid = false;     ///< at least 5 neighbours
+  };
+  const PointCloud& cloud() const { return *cloud_; }
+  const KnnIndex& index() const { return index_; }
+  /// The plane of base point i (computed on first use; deterministic, whichever thread computes it).
+  Plane plane(std::size_t i) const;
+
+ private:
+  const PointCloud* cloud_;
+  KnnIndex index_;
+  mutable std::vector<Plane> planes_;
+  mutable std::unique_ptr<std::atomic<std::uint8_t>[]> state_;  ///< 0 not computed, 1 being stored, 2 ready
+};
 
 /// How plane_fit_quality averages its residuals over the sample (points in the new scan's frame, whose
 /// origin is the new sensor).
@@ -34,24 +63,23 @@ struct PlaneFitOptions {
 };
 
 /// For `sample` (new points) moved by T, the point-to-plane residual r against the base's local plane
-/// (PCA of its 10 nearest points), scored 1 - mean(min(r^2, c^2)) / c^2, in [0, 1]; a point without a
-/// base point within 3c costs c^2. `index` is built over `base.points`. With FitWeighting::Area the
+/// (PCA of the 10 base points nearest to it), scored 1 - mean(min(r^2, c^2)) / c^2, in [0, 1]; a
+/// point without a base point within 3c costs c^2. With FitWeighting::Area the
 /// mean is weighted by each sample point's squared range from the new sensor: in a self-similar
 /// corridor an alignment that puts the two sensors together lays the dense, accurate near fields on
 /// each other and fits the points better than the truth, whose new near field lands on the base's
 /// sparse, grazing far field; the far field's structure decides once it is weighted by the area it
 /// covers.
-double plane_fit_quality(const KnnIndex& index, const PointCloud& base, const std::vector<Eigen::Vector3f>& sample,
+double plane_fit_quality(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
                          const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options = {});
 
 /// `T` polished by `iterations` Gauss-Newton steps of the sample's point-to-plane residuals against
-/// the base's local planes (PCA of 10 nearest points within 3c), each residual weighted by Cauchy's
+/// the base's local planes (the cached plane of the nearest base point within 3c, SurfacePlanes), each residual weighted by Cauchy's
 /// loss at scale c, damped so a direction the planes leave free (along a featureless tube) stays put.
 /// A hypothesis half a box spacing off its alignment is scored after this as the refinement would
 /// score it, at a fraction of a refinement's cost (about `iterations` verifications).
-Eigen::Isometry3d polish_alignment(const KnnIndex& index, const PointCloud& base,
-                                   const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T, double c,
-                                   int iterations);
+Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
+                                   const Eigen::Isometry3d& T, double c, int iterations);
 
 /// Whether T turns the scanner round about gravity by more than 90 degrees (a horizontal direction and
 /// its image, both projected onto the horizontal plane, point apart). Hypotheses that verify alike are
@@ -66,8 +94,8 @@ bool turns_around(const Eigen::Isometry3d& T, const Eigen::Vector3d& gravity = -
 std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& sample);
 
 /// The surface noise of a scan: the median, over about `n` of its points, of the RMS distance of the
-/// 10 nearest points from their PCA plane (m). `index` is built over `cloud.points`.
-double surface_noise(const KnnIndex& index, const PointCloud& cloud, std::size_t n = 500);
+/// 10 nearest points from their PCA plane (m).
+double surface_noise(const SurfacePlanes& cloud, std::size_t n = 500);
 
 /// The residual scale c from the data: three point spacings or three times the surface noise, whichever
 /// is larger (the sampling and noise floor), within [1 cm, the refinement voxel]. With the spacing alone

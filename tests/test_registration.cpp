@@ -420,6 +420,8 @@ TEST(SlideRegistration, HypothesesThatTurnGravityOverAreDropped) {
 // --- Verification --------------------------------------------------------------------------------
 
 #include "registration/verification.hpp"
+#include <Eigen/Eigenvalues>
+#include <tbb/parallel_for.h>
 
 namespace {
 /// The plane z = 0 sampled on a square grid of `step` over [-1, 1]^2.
@@ -436,14 +438,14 @@ TEST(Verification, ScoresResidualsAnalytically) {
   // A 1 cm grid; sample points at cell centres (0.71 cm from the grid, well inside 3c) lifted off the
   // plane by h: the residual is h, so the score is 1 - min(h^2, c^2) / c^2.
   const PointCloud base = grid_plane(0.01);
-  const KnnIndex index(base.points);
+  const SurfacePlanes index(base);
   const double c = 0.02;
   for (double h : {0.0, 0.01, 0.015, 0.05}) {
     std::vector<Eigen::Vector3f> sample;
     for (int i = -5; i < 5; ++i)
       for (int j = -5; j < 5; ++j) sample.emplace_back(0.1f * i + 0.005f, 0.1f * j + 0.005f, float(h));
     const double expected = h < 3 * c ? 1.0 - std::min(h * h, c * c) / (c * c) : 0.0;
-    EXPECT_NEAR(plane_fit_quality(index, base, sample, Eigen::Isometry3d::Identity(), c), expected, 1e-4) << h;
+    EXPECT_NEAR(plane_fit_quality(index, sample, Eigen::Isometry3d::Identity(), c), expected, 1e-4) << h;
   }
   // Area weighting (each point by its squared range from the new sensor, the sample frame's origin):
   // two points that land on the plane (at cell centres once moved by T) and two that miss it by 0.5 m.
@@ -452,8 +454,41 @@ TEST(Verification, ScoresResidualsAnalytically) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   T.translation() = Eigen::Vector3d(0.505, 0.005, 0);
   const double w_fit = 0.4 * 0.4 + 0.9 * 0.9, w_miss = 0.5 * 0.5 * 2 + 0.45 * 0.45 + 0.5 * 0.5;
-  EXPECT_NEAR(plane_fit_quality(index, base, sample, T, c), 0.5, 1e-4);
-  EXPECT_NEAR(plane_fit_quality(index, base, sample, T, c, {FitWeighting::Area, false}), w_fit / (w_fit + w_miss), 1e-4);
+  EXPECT_NEAR(plane_fit_quality(index, sample, T, c), 0.5, 1e-4);
+  EXPECT_NEAR(plane_fit_quality(index, sample, T, c, {FitWeighting::Area, false}), w_fit / (w_fit + w_miss), 1e-4);
+}
+
+TEST(Verification, CachedPlanesAreThePlanesOfTheTenNearestPoints) {
+  // Oracle: brute-force 10 nearest points and their PCA, against SurfacePlanes' cached planes, asked
+  // for from many threads at once (each plane is computed once and must come out the same).
+  const PointCloud base = room(3, 3000);
+  const SurfacePlanes planes(base);
+  std::vector<SurfacePlanes::Plane> got(base.size());
+  tbb::parallel_for(std::size_t{0}, 4 * base.size(), [&](std::size_t k) {
+    const std::size_t i = k % base.size();
+    const SurfacePlanes::Plane p = planes.plane(i);
+    if (k < base.size()) got[i] = p;
+  });
+  for (std::size_t i = 0; i < base.size(); i += 37) {
+    std::vector<std::pair<double, std::size_t>> d;
+    for (std::size_t j = 0; j < base.size(); ++j) d.emplace_back((base.points[j] - base.points[i]).cast<double>().squaredNorm(), j);
+    std::partial_sort(d.begin(), d.begin() + 10, d.end());
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (int k = 0; k < 10; ++k) mean += base.points[d[k].second].cast<double>() / 10.0;
+    Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+    for (int k = 0; k < 10; ++k) {
+      const Eigen::Vector3d v = base.points[d[k].second].cast<double>() - mean;
+      C += v * v.transpose();
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
+    const SurfacePlanes::Plane p = planes.plane(i);
+    ASSERT_TRUE(p.valid);
+    EXPECT_LT((p.mean - mean).norm(), 1e-6) << i;
+    EXPECT_GT(std::abs(p.normal.dot(es.eigenvectors().col(0))), 1.0 - 1e-6) << i;
+    EXPECT_NEAR(p.reach2, d[9].first, 1e-6 * d[9].first) << i;  // the tree computes in float
+    EXPECT_EQ(got[i].mean, p.mean) << i;
+    EXPECT_EQ(got[i].normal, p.normal) << i;
+  }
 }
 
 TEST(Verification, SparseBaseIsNoEvidenceAgainstAnAlignment) {
@@ -462,20 +497,20 @@ TEST(Verification, SparseBaseIsNoEvidenceAgainstAnAlignment) {
   // sparse_base_hits they are judged by their residual, 0 on the plane. Points 1 cm above the plane
   // then score 1 - 0.25; points 7 cm off a 1 cm grid (dense base) still miss.
   const PointCloud sparse = grid_plane(0.10);
-  const KnnIndex index(sparse.points);
+  const SurfacePlanes index(sparse);
   const double c = 0.02;
   for (double h : {0.0, 0.01}) {
     std::vector<Eigen::Vector3f> sample;
     for (int i = -5; i < 5; ++i)
       for (int j = -5; j < 5; ++j) sample.emplace_back(0.1f * i + 0.05f, 0.1f * j + 0.05f, float(h));
     const auto I = Eigen::Isometry3d::Identity();
-    EXPECT_NEAR(plane_fit_quality(index, sparse, sample, I, c), 0.0, 1e-9) << h;
-    EXPECT_NEAR(plane_fit_quality(index, sparse, sample, I, c, {FitWeighting::Points, true}), 1.0 - h * h / (c * c), 1e-4) << h;
+    EXPECT_NEAR(plane_fit_quality(index, sample, I, c), 0.0, 1e-9) << h;
+    EXPECT_NEAR(plane_fit_quality(index, sample, I, c, {FitWeighting::Points, true}), 1.0 - h * h / (c * c), 1e-4) << h;
   }
   const PointCloud dense = grid_plane(0.01);
-  const KnnIndex dense_index(dense.points);
+  const SurfacePlanes dense_index(dense);
   const std::vector<Eigen::Vector3f> off = {{0.005f, 0.005f, 0.07f}, {-0.305f, 0.215f, 0.07f}};
-  EXPECT_NEAR(plane_fit_quality(dense_index, dense, off, Eigen::Isometry3d::Identity(), c, {FitWeighting::Points, true}), 0.0, 1e-9);
+  EXPECT_NEAR(plane_fit_quality(dense_index, off, Eigen::Isometry3d::Identity(), c, {FitWeighting::Points, true}), 0.0, 1e-9);
 }
 
 TEST(Verification, TurnsAroundIsAYawOfMoreThanAQuarterTurnAboutGravity) {
@@ -494,12 +529,12 @@ TEST(Verification, PolishConvergesOnIndependentSamplesAndLeavesFreeDirectionsAlo
   // Two independent samples of the same room: the new one moved by T_true^-1, the polish started 4 cm
   // and 1.5 degrees off T_true must land within 5 mm and 0.2 degrees of it.
   const PointCloud base = room(5, 60000);
-  const KnnIndex index(base.points);
+  const SurfacePlanes index(base);
   const Eigen::Isometry3d T_true = make_isometry(0.05, -0.02, 0.3, {0.4, -0.2, 0.1});
   std::vector<Eigen::Vector3f> sample;
   for (const auto& p : transformed(room(6, 4000), T_true.inverse()).points) sample.push_back(p);
   const Eigen::Isometry3d T0 = make_isometry(0.015, -0.01, 0.02, {0.03, -0.02, 0.015}) * T_true;
-  const Eigen::Isometry3d T = polish_alignment(index, base, sample, T0, 0.05, 8);
+  const Eigen::Isometry3d T = polish_alignment(index, sample, T0, 0.05, 8);
   const PoseError e = pose_error(T, T_true);
   EXPECT_LT(e.translation_m, 0.005);
   EXPECT_LT(e.rotation_rad, 0.2 * M_PI / 180);
@@ -507,12 +542,12 @@ TEST(Verification, PolishConvergesOnIndependentSamplesAndLeavesFreeDirectionsAlo
   // A featureless tube along x: a 30 cm offset along the axis is invisible to the planes. The damped
   // steps must leave it (no drift beyond 2 cm), while a 3 cm lateral offset is corrected.
   const PointCloud t = tube(false);
-  const KnnIndex tube_index(t.points);
+  const SurfacePlanes tube_index(t);
   std::vector<Eigen::Vector3f> tube_sample;
   for (std::size_t i = 0; i < t.size(); i += 10) tube_sample.push_back(t.points[i]);
   Eigen::Isometry3d T1 = Eigen::Isometry3d::Identity();
   T1.translation() = Eigen::Vector3d(0.30, 0.03, 0.0);
-  const Eigen::Isometry3d Tt = polish_alignment(tube_index, t, tube_sample, T1, 0.05, 8);
+  const Eigen::Isometry3d Tt = polish_alignment(tube_index, tube_sample, T1, 0.05, 8);
   EXPECT_NEAR(Tt.translation().x(), 0.30, 0.02);
   EXPECT_LT(std::abs(Tt.translation().y()), 0.005);
 }
