@@ -32,15 +32,31 @@ SurfacePlanes::Plane local_plane(const PointCloud& cloud, const std::vector<Neig
 
 
 SurfacePlanes::SurfacePlanes(const PointCloud& base)
-    : cloud_(&base), index_(base.points), planes_(base.size()), state_(new std::atomic<std::uint8_t>[base.size()]()) {}
+    : cloud_(&base),
+      index_(base.points),
+      planes_(new Stored[base.size()]),
+      state_(new std::atomic<std::uint8_t>[base.size()]()) {}
 
 SurfacePlanes::Plane SurfacePlanes::plane(std::size_t i) const {
-  if (state_[i].load(std::memory_order_acquire) == 2) return planes_[i];
+  if (state_[i].load(std::memory_order_acquire) == 2) {
+    const Stored& s = planes_[i];
+    Plane p;
+    p.mean = Eigen::Vector3d(s.mean[0], s.mean[1], s.mean[2]);
+    p.normal = Eigen::Vector3d(s.normal[0], s.normal[1], s.normal[2]);
+    p.rms = s.rms;
+    p.reach2 = s.reach2;
+    p.valid = s.valid;
+    return p;
+  }
   // A pure function of i: a thread that loses the race to store it returns its own copy, the same numbers.
   const Plane plane = local_plane(*cloud_, index_.knn(cloud_->points[i].cast<double>(), kPlaneNeighbours));
   std::uint8_t expected = 0;
   if (state_[i].compare_exchange_strong(expected, 1, std::memory_order_acq_rel)) {
-    planes_[i] = plane;
+    planes_[i] = Stored{{plane.mean.x(), plane.mean.y(), plane.mean.z()},
+                        {plane.normal.x(), plane.normal.y(), plane.normal.z()},
+                        plane.rms,
+                        plane.reach2,
+                        plane.valid};
     state_[i].store(2, std::memory_order_release);
   }
   return plane;

@@ -37,7 +37,12 @@ class SurfacePlanes {
  private:
   const PointCloud* cloud_;
   KnnIndex index_;
-  mutable std::vector<Plane> planes_;
+  /// Left uninitialised until computed (only the planes the queries reach are ever touched).
+  struct Stored {
+    double mean[3], normal[3], rms, reach2;
+    bool valid;
+  };
+  mutable std::unique_ptr<Stored[]> planes_;
   mutable std::unique_ptr<std::atomic<std::uint8_t>[]> state_;  ///< 0 not computed, 1 being stored, 2 ready
 };
 
