@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
@@ -32,9 +33,17 @@ PointCloud voxel_downsample(const PointCloud& cloud, const VoxelGridConfig& conf
   // Keys in mixed radix (lexicographic in x, y, z like the 21-bit packing), sorted by a stable LSD radix
   // sort on the bits the span needs: the same order as sorting (key, index) pairs, 3-5x faster.
   const auto ny = static_cast<std::uint64_t>(span.y()) + 1, nz = static_cast<std::uint64_t>(span.z()) + 1;
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed(cloud.size());
+  // Plain storage, not value-initialised: every entry is written before it is read (zeroing two
+  // buffers of 2.4 MB first cost a third of a 150k-point scan's 17 ms).
+  struct Keyed {
+    std::uint64_t first;
+    std::uint32_t second;
+  };
+  const std::size_t n_points = cloud.size();
+  std::unique_ptr<Keyed[]> keyed_buf(new Keyed[n_points]), tmp_buf(new Keyed[n_points]);
+  Keyed* keyed = keyed_buf.get();
   std::uint64_t max_key = 0;
-  for (std::size_t i = 0; i < cloud.size(); ++i) {
+  for (std::size_t i = 0; i < n_points; ++i) {
     const Eigen::Vector3d v = (cloud.points[i].cast<double>() / size).array().floor() - lo.array();
     const auto ix = static_cast<std::uint64_t>(std::clamp(v.x(), 0.0, span.x()));
     const auto iy = static_cast<std::uint64_t>(std::clamp(v.y(), 0.0, span.y()));
@@ -45,24 +54,28 @@ PointCloud voxel_downsample(const PointCloud& cloud, const VoxelGridConfig& conf
   {
     constexpr int kBits = 11;
     constexpr std::size_t kBuckets = std::size_t(1) << kBits;
-    std::vector<std::pair<std::uint64_t, std::uint32_t>> tmp(keyed.size());
+    Keyed* tmp = tmp_buf.get();
     std::vector<std::size_t> count(kBuckets);
     for (int shift = 0; shift < 64 && (max_key >> shift) != 0; shift += kBits) {
       std::fill(count.begin(), count.end(), 0);
-      for (const auto& k : keyed) ++count[(k.first >> shift) & (kBuckets - 1)];
+      for (std::size_t i = 0; i < n_points; ++i) ++count[(keyed[i].first >> shift) & (kBuckets - 1)];
       std::size_t sum = 0;
       for (auto& c : count) sum += std::exchange(c, sum);
-      for (const auto& k : keyed) tmp[count[(k.first >> shift) & (kBuckets - 1)]++] = k;
-      keyed.swap(tmp);
+      for (std::size_t i = 0; i < n_points; ++i) tmp[count[(keyed[i].first >> shift) & (kBuckets - 1)]++] = keyed[i];
+      std::swap(keyed, tmp);
     }
   }
+  std::size_t voxels = 0;
+  for (std::size_t i = 0; i < n_points; ++i) voxels += i == 0 || keyed[i].first != keyed[i - 1].first;
+  out.points.reserve(voxels);
 
   const bool with_intensity = cloud.has_intensity();
-  for (std::size_t a = 0; a < keyed.size();) {
+  if (with_intensity) out.intensity.reserve(voxels);
+  for (std::size_t a = 0; a < n_points;) {
     std::size_t b = a;
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
     double isum = 0.0;
-    while (b < keyed.size() && keyed[b].first == keyed[a].first) {
+    while (b < n_points && keyed[b].first == keyed[a].first) {
       sum += cloud.points[keyed[b].second].cast<double>();
       if (with_intensity) isum += cloud.intensity[keyed[b].second];
       ++b;
