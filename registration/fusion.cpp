@@ -239,11 +239,15 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   const bool polish = config.refine_hypotheses > 0 && config.slide.polish_iterations > 0;
   const std::vector<Eigen::Vector3f> polish_points = polish ? polish_sample(sample) : std::vector<Eigen::Vector3f>{};
   const double polish_c = std::max(plane_c, 0.5 * config.slide.images.box_spacing_m);
+  PlaneFitOptions screening = config.verification;
+  screening.cached_planes = polish;  // a ranking only: the refined trials are scored exactly
   tbb::parallel_for(std::size_t{0}, order.size(), [&](std::size_t k) {
     const Eigen::Isometry3d& T = result.slide.hypotheses[k].T_base_new;
-    order[k] = {-verify(polish ? polish_alignment(base_full_index, polish_points, T, polish_c,
-                                                  config.slide.polish_iterations)
-                               : T),
+    order[k] = {-plane_fit_quality(base_full_index, sample,
+                                   polish ? polish_alignment(base_full_index, polish_points, T, polish_c,
+                                                             config.slide.polish_iterations)
+                                          : T,
+                                   plane_c, screening),
                 k};
   });
   std::stable_sort(order.begin(), order.end());

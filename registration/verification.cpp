@@ -73,6 +73,17 @@ double plane_fit_quality(const SurfacePlanes& base, const std::vector<Eigen::Vec
       case FitWeighting::Area: w = double(pf.squaredNorm()); break;  // the new sensor is the frame origin
     }
     const Eigen::Vector3d p = T * pf.cast<double>();
+    if (options.cached_planes) {
+      const Neighbor nb = base.index().nearest(p);
+      const SurfacePlanes::Plane plane = base.plane(nb.index);
+      bool hit = plane.valid && nb.squared_distance_m2 <= 9.0 * c * c;
+      if (!hit && options.sparse_base_hits && plane.valid)
+        hit = nb.squared_distance_m2 <= plane.reach2 / (double(kPlaneNeighbours) / M_PI);
+      const double r = hit ? plane.normal.dot(p - plane.mean) : c;
+      cost += w * std::min(r * r, c * c);
+      weight_sum += w;
+      continue;
+    }
     // The score's planes are the query's own (its 10 nearest base points): the nearest base point's
     // cached plane is as good for the polish's steps but, a spacing away on a sparse base, scores
     // lower and separates hypotheses less (simulated hall: fits 0.04 lower, pair 16 -> 17 reversed).

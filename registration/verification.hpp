@@ -65,6 +65,11 @@ struct PlaneFitOptions {
   /// from its sensor and at grazing incidence (dropouts), exactly where the truth puts the new scan's
   /// dense near field; a gap in the base's sampling is no evidence against the alignment.
   bool sparse_base_hits = false;
+  /// Judge each point by the cached plane of its nearest base point (SurfacePlanes::plane) instead of
+  /// the plane of its own 10 nearest: one nearest-neighbour search per point. A spacing away from the
+  /// point on a sparse base that plane misses by more (the simulated hall scores 0.04 lower), so this is
+  /// for ranking candidates, not for the decisions.
+  bool cached_planes = false;
 };
 
 /// For `sample` (new points) moved by T, the point-to-plane residual r against the base's local plane

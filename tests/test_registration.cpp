@@ -446,6 +446,10 @@ TEST(Verification, ScoresResidualsAnalytically) {
       for (int j = -5; j < 5; ++j) sample.emplace_back(0.1f * i + 0.005f, 0.1f * j + 0.005f, float(h));
     const double expected = h < 3 * c ? 1.0 - std::min(h * h, c * c) / (c * c) : 0.0;
     EXPECT_NEAR(plane_fit_quality(index, sample, Eigen::Isometry3d::Identity(), c), expected, 1e-4) << h;
+    // The nearest grid point's cached plane is the same plane z = 0.
+    EXPECT_NEAR(plane_fit_quality(index, sample, Eigen::Isometry3d::Identity(), c, {FitWeighting::Points, false, true}),
+                expected, 1e-4)
+        << h;
   }
   // Area weighting (each point by its squared range from the new sensor, the sample frame's origin):
   // two points that land on the plane (at cell centres once moved by T) and two that miss it by 0.5 m.
@@ -511,6 +515,19 @@ TEST(Verification, SparseBaseIsNoEvidenceAgainstAnAlignment) {
   const SurfacePlanes dense_index(dense);
   const std::vector<Eigen::Vector3f> off = {{0.005f, 0.005f, 0.07f}, {-0.305f, 0.215f, 0.07f}};
   EXPECT_NEAR(plane_fit_quality(dense_index, off, Eigen::Isometry3d::Identity(), c, {FitWeighting::Points, true}), 0.0, 1e-9);
+  // With cached planes the spacing is the nearest grid point's own: its 10th neighbour at 20 cm on the
+  // 10 cm grid (spacing 11.2 cm, so cell centres 7.1 cm away hit), at 2 cm on the 1 cm grid (1.1 cm:
+  // points 7 cm off still miss).
+  for (double h : {0.0, 0.01}) {
+    std::vector<Eigen::Vector3f> sample;
+    for (int i = -5; i < 5; ++i)
+      for (int j = -5; j < 5; ++j) sample.emplace_back(0.1f * i + 0.05f, 0.1f * j + 0.05f, float(h));
+    EXPECT_NEAR(plane_fit_quality(index, sample, Eigen::Isometry3d::Identity(), c, {FitWeighting::Points, true, true}),
+                1.0 - h * h / (c * c), 1e-4)
+        << h;
+  }
+  EXPECT_NEAR(plane_fit_quality(dense_index, off, Eigen::Isometry3d::Identity(), c, {FitWeighting::Points, true, true}),
+              0.0, 1e-9);
 }
 
 TEST(Verification, TurnsAroundIsAYawOfMoreThanAQuarterTurnAboutGravity) {
