@@ -4,6 +4,10 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
+#include <optional>
+#include <utility>
 
 #include "axis/cross_section.hpp"
 #include "geometry/error.hpp"
@@ -18,6 +22,75 @@ double median(std::vector<double> v) {
   const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
   std::nth_element(v.begin(), mid, v.end());
   return *mid;
+}
+
+/// The distance from each of the points `samples` of `cloud` to its nearest other point, exactly, by a
+/// uniform grid instead of a k-d tree: building the tree over a 68k-point scan took 10 of the scale
+/// estimate's 15 ms for 4000 queries. The cell is the edge of a cube holding one point on average in
+/// the bounding box (a few points per cell on a surface scan); the search grows shell by shell until
+/// the nearest point found lies within the shells searched, so the answer is exact.
+std::vector<double> nearest_distances(const PointCloud& cloud, const std::vector<std::size_t>& samples) {
+  const std::size_t n = cloud.size();
+  const BoundingBox box = bounding_box(cloud);
+  const Eigen::Vector3d extent = box.extent().cwiseMax(1e-9);
+  // About one cell per point (h^3 = volume / n), and never more than 4 n cells (a flat or linear
+  // cloud, whose volume is near zero): the cells are counted into one dense table.
+  double h = std::max(std::cbrt(extent.prod() / double(n)), 1e-9);
+  auto dims_for = [&](double edge) { return ((extent / edge).array().floor() + 1.0).eval(); };
+  while (dims_for(h).prod() > 4.0 * double(n) + 64.0) h *= 1.25;
+  const Eigen::Array3i dims = dims_for(h).cast<int>();
+  auto cell_of = [&](const Eigen::Vector3d& p) {
+    return ((p - box.min) / h).array().floor().cast<int>().max(0).min(dims - 1).eval();
+  };
+  auto index_of = [&](const Eigen::Array3i& c) {
+    return (std::size_t(c.x()) * std::size_t(dims.y()) + std::size_t(c.y())) * std::size_t(dims.z()) + std::size_t(c.z());
+  };
+  // Counting sort of the points by cell: start[k] .. start[k + 1] index `order`.
+  const std::size_t cells = std::size_t(dims.x()) * std::size_t(dims.y()) * std::size_t(dims.z());
+  std::vector<std::uint32_t> start(cells + 1, 0), cell(n), order(n);
+  for (std::size_t i = 0; i < n; ++i) ++start[(cell[i] = std::uint32_t(index_of(cell_of(cloud.points[i].cast<double>())))) + 1];
+  for (std::size_t k = 0; k < cells; ++k) start[k + 1] += start[k];
+  {
+    std::vector<std::uint32_t> next(start.begin(), start.end() - 1);
+    for (std::size_t i = 0; i < n; ++i) order[next[cell[i]]++] = std::uint32_t(i);
+  }
+  std::vector<double> out;
+  out.reserve(samples.size());
+  std::optional<KnnIndex> tree;
+  for (std::size_t i : samples) {
+    const Eigen::Vector3d q = cloud.points[i].cast<double>();
+    const Eigen::Array3i c = cell_of(q);
+    double best2 = std::numeric_limits<double>::infinity();
+    auto visit = [&](const Eigen::Array3i& at) {
+      if ((at < 0).any() || (at >= dims).any()) return;
+      // A cell no nearer than the best point found cannot hold a nearer one (the scan's density is
+      // uneven: next to the sensor a cell holds hundreds of points).
+      const Eigen::Array3d cell_lo = box.min.array() + at.cast<double>() * h;
+      const Eigen::Array3d gap = (cell_lo - q.array()).max(q.array() - (cell_lo + h)).max(0.0);
+      if (gap.matrix().squaredNorm() >= best2) return;
+      const std::size_t k = index_of(at);
+      for (std::uint32_t m = start[k]; m < start[k + 1]; ++m)
+        if (order[m] != i) best2 = std::min(best2, (cloud.points[order[m]].cast<double>() - q).squaredNorm());
+    };
+    // Cube shells of Chebyshev radius R around the sample's cell: after shell R every point within R h
+    // of the sample has been seen (it lies at most R cells away on each axis). A sample still unsure
+    // after 3 shells (an isolated point) asks a k-d tree, built for the first such sample.
+    bool sure = false;
+    for (int R = 0; R <= 3 && !sure; ++R) {
+      for (int dx = -R; dx <= R; ++dx)
+        for (int dy = -R; dy <= R; ++dy)
+          for (int dz = -R; dz <= R; ++dz)
+            if (std::max({std::abs(dx), std::abs(dy), std::abs(dz)}) == R) visit(c + Eigen::Array3i(dx, dy, dz));
+      sure = R >= 1 && best2 <= double(R) * h * double(R) * h;
+    }
+    if (!sure) {
+      if (!tree) tree.emplace(cloud.points);
+      const auto k = tree->knn(q, 2);
+      best2 = k.size() == 2 ? k[1].squared_distance_m2 : 0.0;
+    }
+    out.push_back(std::sqrt(best2));
+  }
+  return out;
 }
 
 }  // namespace
@@ -35,14 +108,10 @@ SceneScale estimate_scene_scale(const PointCloud& cloud) {
   if (s.axes.determinant() < 0) s.axes.col(2) = -s.axes.col(2);
 
   // Point spacing: median nearest-neighbour distance over an even subsample of up to 4000 points.
-  const KnnIndex index(cloud.points);
   const std::size_t stride = std::max<std::size_t>(1, cloud.size() / 4000);
-  std::vector<double> nn;
-  for (std::size_t i = 0; i < cloud.size(); i += stride) {
-    const auto k = index.knn(cloud.points[i].cast<double>(), 2);
-    if (k.size() == 2) nn.push_back(std::sqrt(k[1].squared_distance_m2));
-  }
-  s.spacing_m = median(nn);
+  std::vector<std::size_t> samples;
+  for (std::size_t i = 0; i < cloud.size(); i += stride) samples.push_back(i);
+  s.spacing_m = median(nearest_distances(cloud, samples));
 
   // Radius: slabs along the major axis; in each, the median distance from the slab's midrange centre.
   const Eigen::Vector3d e1 = s.axes.col(0);

@@ -7,11 +7,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 
 #include "axis/cross_section.hpp"
 #include "axis/detect_axis.hpp"
 #include "axis/natural_axis.hpp"
+#include "axis/scene_scale.hpp"
 #include "axis/smoothing.hpp"
 #include "geometry/error.hpp"
 #include "geometry/transform.hpp"
@@ -242,6 +244,31 @@ TEST(Smoothing, PSplineRecoversSmoothCurveAndRejectsOutliers) {
   EXPECT_LT(max_err, 0.02);
   EXPECT_EQ(fit.weights(20), 0.0);
   EXPECT_GT(fit.effective_dof, 3.0);
+}
+
+TEST(SceneScale, SpacingIsTheMedianNearestNeighbourDistanceOfItsSamples) {
+  // Oracle: brute-force nearest other point of every 4000th-of-the-cloud sample (the estimate's
+  // stride), on a cloud as uneven as a scan: a dense patch next to the "sensor", a sparse wall, a
+  // flat floor, a few isolated points far out, and a duplicated point.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  PointCloud c;
+  for (int i = 0; i < 6000; ++i) c.points.emplace_back(float(0.3 * u(rng)), float(0.3 * u(rng)), float(0.002 * u(rng)));
+  for (int i = 0; i < 3000; ++i) c.points.emplace_back(float(12.0 * u(rng)), 3.0f, float(2.0 * u(rng)));
+  for (int i = 0; i < 2000; ++i) c.points.emplace_back(float(12.0 * u(rng)), float(3.0 * u(rng)), -0.5f);
+  for (int i = 0; i < 5; ++i) c.points.emplace_back(float(40.0 + 7.0 * i), -9.0f, float(5.0 * i));
+  c.points.push_back(c.points[4000]);
+  std::shuffle(c.points.begin(), c.points.end(), rng);
+  const std::size_t stride = std::max<std::size_t>(1, c.size() / 4000);
+  std::vector<double> nn;
+  for (std::size_t i = 0; i < c.size(); i += stride) {
+    double best = std::numeric_limits<double>::infinity();
+    for (std::size_t j = 0; j < c.size(); ++j)
+      if (j != i) best = std::min(best, (c.points[j] - c.points[i]).cast<double>().norm());
+    nn.push_back(best);
+  }
+  std::nth_element(nn.begin(), nn.begin() + static_cast<std::ptrdiff_t>(nn.size() / 2), nn.end());
+  EXPECT_NEAR(estimate_scene_scale(c).spacing_m, nn[nn.size() / 2], 1e-9);
 }
 
 TEST(CrossSection, CircleRansacIgnoresClutter) {
