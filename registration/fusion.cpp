@@ -213,10 +213,12 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     }
     // The fit of the whole new scan to the whole base, before and after: the same yardstick for every
     // hypothesis. A slid alignment keeps its share of overlap in a tunnel, but not the texture: rmse.
-    std::tie(t.rmse_init, t.share_init) = overlap_fit(base_index, new_ds, T_init, fit_d);
-    std::tie(t.rmse, t.share) = overlap_fit(base_index, new_ds, t.refine.T_base_new, fit_d);
-    t.quality = verify(t.refine.T_base_new);
-    t.quality_init = known_quality_init ? *known_quality_init : verify(T_init);
+    // Four independent fits, side by side (a trial that runs long then has the other core's help).
+    tbb::parallel_invoke(
+        [&] { std::tie(t.rmse_init, t.share_init) = overlap_fit(base_index, new_ds, T_init, fit_d); },
+        [&] { std::tie(t.rmse, t.share) = overlap_fit(base_index, new_ds, t.refine.T_base_new, fit_d); },
+        [&] { t.quality = verify(t.refine.T_base_new); },
+        [&] { t.quality_init = known_quality_init ? *known_quality_init : verify(T_init); });
     return t;
   };
 
@@ -309,9 +311,10 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // overlap-only refinement may trade a little fit for a better near field (simulated tunnel pair
   // 17 -> 18: area-weighted 0.54 -> 0.51 while the refinement moved 3 cm and stayed right).
   const bool per_point = config.verification.weighting == FitWeighting::Points && !config.verification.sparse_base_hits;
-  const double q_seed = per_point ? t.quality_init : plane_fit_quality(base_full_index, sample, t.T_init, plane_c);
-  const double q_refined =
-      per_point ? t.quality : plane_fit_quality(base_full_index, sample, result.refine.T_base_new, plane_c);
+  double q_seed = t.quality_init, q_refined = t.quality;
+  if (!per_point)  // the two per-point fits side by side
+    tbb::parallel_invoke([&] { q_seed = plane_fit_quality(base_full_index, sample, t.T_init, plane_c); },
+                         [&] { q_refined = plane_fit_quality(base_full_index, sample, result.refine.T_base_new, plane_c); });
   const bool fits_better = q_refined >= q_seed - 0.01;
   if (!result.refine.converged && result.refine.status == "too_few_correspondences") {
     result.status = "slide_only";
