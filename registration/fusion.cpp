@@ -273,11 +273,11 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   std::vector<Trial> trials(seeds.size());
   tbb::parallel_for(std::size_t{0}, seeds.size(), std::size_t{1},
                     [&](std::size_t k) { trials[k] = run(seeds[k].first, seeds[k].second); });
-  std::size_t best = 0;
-  // A later hypothesis must verify clearly better (by 0.02): trials that reach the same alignment keep
-  // the slide curve's order.
-  for (std::size_t k = 1; k < trials.size(); ++k)
-    if (trials[k].quality > trials[best].quality + 0.02) best = k;
+  // A later hypothesis must verify clearly better (kClearlyBetterFit): trials that reach the same
+  // alignment keep the order of the seeds.
+  std::vector<double> qualities;
+  for (const Trial& tr : trials) qualities.push_back(tr.quality);
+  const std::size_t best = choose_clearly_better(qualities);
   result.hypotheses_tried = trials.size();
   for (const Trial& tr : trials)
     result.trials.push_back({tr.T_init, tr.refine.T_base_new, tr.share_init, tr.rmse_init, tr.share, tr.rmse,

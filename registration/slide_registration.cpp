@@ -228,7 +228,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   // A single hypothesis is verified too: its fit is what min_fit refuses on.
   if (config.verify) {
     // Every hypothesis scored by the same full-resolution fit; a later one must fit clearly better
-    // (by 0.02) to displace the curve's order.
+    // (kClearlyBetterFit) to displace the curve's order.
     const auto t_verify = std::chrono::steady_clock::now();
     const std::vector<Eigen::Vector3f> sample = verification_sample(cloud_new);
     const double radius = base_axis.tunnel_radius_m > 0 ? base_axis.tunnel_radius_m : result.max_radius_m / 2.5;
@@ -256,9 +256,9 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
     std::stable_partition(order.begin(), order.end(),
                           [&](std::size_t k) { return !turns_around(result.hypotheses[k].T_base_new, g_base); });
-    std::size_t best_k = order.front();
-    for (std::size_t k : order)
-      if (result.hypothesis_fit[k] > result.hypothesis_fit[best_k] + 0.02) best_k = k;
+    std::vector<double> fits_in_order;
+    for (std::size_t k : order) fits_in_order.push_back(result.hypothesis_fit[k]);
+    const std::size_t best_k = order[choose_clearly_better(fits_in_order)];
     result.hypothesis_chosen = static_cast<int>(best_k);
     // The answer's fit per point at the scale it was scored at (the share of the new scan that fits),
     // as fusion reports it: comparable across pairs, unlike an area-weighted selection score.

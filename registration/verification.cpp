@@ -154,6 +154,13 @@ bool turns_around(const Eigen::Isometry3d& T, const Eigen::Vector3d& gravity) {
   return (v - v.dot(g) * g).dot(h) < 0;
 }
 
+std::size_t choose_clearly_better(const std::vector<double>& fits, double margin) {
+  std::size_t best = 0;
+  for (std::size_t k = 1; k < fits.size(); ++k)
+    if (fits[k] > fits[best] + margin) best = k;
+  return best;
+}
+
 std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& sample) {
   std::vector<Eigen::Vector3f> out;
   for (std::size_t i = 0; i < sample.size(); i += 4) out.push_back(sample[i]);

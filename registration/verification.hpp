@@ -99,6 +99,15 @@ Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<
 /// fit clearly better (by the selection's margin) to be chosen.
 bool turns_around(const Eigen::Isometry3d& T, const Eigen::Vector3d& gravity = -Eigen::Vector3d::UnitZ());
 
+/// How much better a later candidate must fit to displace an earlier one (choose_clearly_better).
+constexpr double kClearlyBetterFit = 0.02;
+
+/// Of candidates listed in order of preference with fits `fits`, the position of the chosen one: the
+/// first, displaced by any later one that fits better by more than `margin` (and so on from it).
+/// Candidates that reach the same alignment then keep the order of preference (the slide curve's,
+/// forward before turnaround, a prior before the hypotheses). Empty input: 0.
+std::size_t choose_clearly_better(const std::vector<double>& fits, double margin = kClearlyBetterFit);
+
 /// The subset of a verification sample polish_alignment runs on: every 4th point (about 1000); the
 /// polish needs far fewer points than the score.
 std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& sample);

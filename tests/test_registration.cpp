@@ -530,6 +530,16 @@ TEST(Verification, SparseBaseIsNoEvidenceAgainstAnAlignment) {
               0.0, 1e-9);
 }
 
+TEST(Verification, ALaterCandidateMustFitClearlyBetter) {
+  // By hand, margin 0.02: 0.53 beats 0.50 (by 0.03), 0.52 does not beat 0.53, 0.56 beats 0.53.
+  EXPECT_EQ(choose_clearly_better({0.50, 0.51, 0.53, 0.52, 0.56}), 4u);
+  EXPECT_EQ(choose_clearly_better({0.50, 0.51, 0.53, 0.52, 0.545}), 2u);
+  // A chain of small gains displaces nothing: each is within the margin of the first.
+  EXPECT_EQ(choose_clearly_better({0.60, 0.61, 0.615, 0.619}), 0u);
+  EXPECT_EQ(choose_clearly_better({0.60, 0.70}, 0.2), 0u);
+  EXPECT_EQ(choose_clearly_better({}), 0u);
+}
+
 TEST(Verification, TurnsAroundIsAYawOfMoreThanAQuarterTurnAboutGravity) {
   for (double yaw_deg : {0.0, 60.0, 89.0, -89.0, 91.0, -120.0, 180.0}) {
     const bool expect = std::abs(yaw_deg) > 90;
