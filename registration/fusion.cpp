@@ -314,7 +314,9 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   double q_seed = t.quality_init, q_refined = t.quality;
   if (!per_point)  // the two per-point fits side by side
     tbb::parallel_invoke([&] { q_seed = plane_fit_quality(base_full_index, sample, t.T_init, plane_c); },
-                         [&] { q_refined = plane_fit_quality(base_full_index, sample, result.refine.T_base_new, plane_c); });
+                         [&] {
+                           q_refined = plane_fit_quality(base_full_index, sample, result.refine.T_base_new, plane_c);
+                         });
   const bool fits_better = q_refined >= q_seed - 0.01;
   if (!result.refine.converged && result.refine.status == "too_few_correspondences") {
     result.status = "slide_only";

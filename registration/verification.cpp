@@ -30,7 +30,6 @@ SurfacePlanes::Plane local_plane(const PointCloud& cloud, const std::vector<Neig
 }
 }  // namespace
 
-
 SurfacePlanes::SurfacePlanes(const PointCloud& base)
     : cloud_(&base),
       index_(base.points),

@@ -42,8 +42,8 @@ class SurfacePlanes {
     double mean[3], normal[3], rms, reach2;
     bool valid;
   };
-  mutable std::unique_ptr<Stored[]> planes_;
-  mutable std::unique_ptr<std::atomic<std::uint8_t>[]> state_;  ///< 0 not computed, 1 being stored, 2 ready
+  std::unique_ptr<Stored[]> planes_;  // written through const plane(): the pointers never change
+  std::unique_ptr<std::atomic<std::uint8_t>[]> state_;  ///< 0 not computed, 1 being stored, 2 ready
 };
 
 /// How plane_fit_quality averages its residuals over the sample (points in the new scan's frame, whose
@@ -74,8 +74,8 @@ struct PlaneFitOptions {
 
 /// For `sample` (new points) moved by T, the point-to-plane residual r against the base's local plane
 /// (PCA of the 10 base points nearest to it), scored 1 - mean(min(r^2, c^2)) / c^2, in [0, 1]; a
-/// point without a base point within 3c costs c^2. With FitWeighting::Area the
-/// mean is weighted by each sample point's squared range from the new sensor: in a self-similar
+/// point without a base point within 3c costs c^2. With FitWeighting::Area the mean is weighted by
+/// each sample point's squared range from the new sensor: in a self-similar
 /// corridor an alignment that puts the two sensors together lays the dense, accurate near fields on
 /// each other and fits the points better than the truth, whose new near field lands on the base's
 /// sparse, grazing far field; the far field's structure decides once it is weighted by the area it
@@ -84,8 +84,9 @@ double plane_fit_quality(const SurfacePlanes& base, const std::vector<Eigen::Vec
                          const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options = {});
 
 /// `T` polished by `iterations` Gauss-Newton steps of the sample's point-to-plane residuals against
-/// the base's local planes (the cached plane of the nearest base point within 3c, SurfacePlanes), each residual weighted by Cauchy's
-/// loss at scale c, damped so a direction the planes leave free (along a featureless tube) stays put.
+/// the base's local planes (the cached plane of the nearest base point within 3c, SurfacePlanes), each
+/// residual weighted by Cauchy's loss at scale c, damped so a direction the planes leave free (along a
+/// featureless tube) stays put.
 /// A hypothesis half a box spacing off its alignment is scored after this as the refinement would
 /// score it, at a fraction of a refinement's cost (about `iterations` verifications).
 Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
