@@ -262,10 +262,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     result.hypothesis_chosen = static_cast<int>(best_k);
     // The answer's fit per point at the scale it was scored at (the share of the new scan that fits),
     // as fusion reports it: comparable across pairs, unlike an area-weighted selection score.
-    const PlaneFitOptions& v = config.verification;
-    const bool scored_per_point = v.weighting == FitWeighting::Points && !v.sparse_base_hits && !v.cached_planes;
-    result.verification_quality = scored_per_point ? result.hypothesis_fit[best_k]  // scored that way already
-                                                   : plane_fit_quality(*index, sample, polished[best_k], c_score);
+    result.verification_quality = plane_fit_quality(*index, sample, polished[best_k], c_score);
     std::rotate(result.hypotheses.begin(), result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k),
                 result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k) + 1);
     result.new_axis_reversed = result.hypotheses.front().new_axis_reversed;
