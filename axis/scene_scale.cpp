@@ -25,10 +25,11 @@ double median(std::vector<double> v) {
 }
 
 /// The distance from each of the points `samples` of `cloud` to its nearest other point, exactly, by a
-/// uniform grid instead of a k-d tree: building the tree over a 68k-point scan took 10 of the scale
-/// estimate's 15 ms for 4000 queries. The cell is the edge of a cube holding one point on average in
-/// the bounding box (a few points per cell on a surface scan); the search grows shell by shell until
-/// the nearest point found lies within the shells searched, so the answer is exact.
+/// uniform grid instead of a k-d tree: building the tree over a 68k-point scan took 12 of the scale
+/// estimate's 15.5 ms (now 10 ms in all). The cell is the edge of a cube holding one point on average
+/// in the bounding box (on a surface scan the occupied cells hold more, hundreds next to the sensor);
+/// the search grows shell by shell until the nearest point found lies within the shells searched, so
+/// the answer is exact.
 std::vector<double> nearest_distances(const PointCloud& cloud, const std::vector<std::size_t>& samples) {
   const std::size_t n = cloud.size();
   const BoundingBox box = bounding_box(cloud);

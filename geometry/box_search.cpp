@@ -23,7 +23,8 @@ using Traits = CGAL::Search_traits_adapter<std::size_t, PointMap, BaseTraits>;
 using Tree = CGAL::Kd_tree<Traits>;
 using Rectangle = CGAL::Kd_tree_rectangle<double, Traits::Dimension>;
 // Points per leaf: the answers are the same for any size; 32 instead of CGAL's 10 builds the tree of
-// a 68k-point scan in 11 instead of 13 ms and answers slide image boxes no slower.
+// a 68k-point scan in 10-11 instead of 13.5-17 ms, and 200 slide image boxes take 6.1-6.2 instead of
+// 6.8-7.7 ms (two runs each).
 constexpr unsigned kBucketSize = 32;
 
 /// CGAL fuzzy query object for an oriented box.
