@@ -157,8 +157,9 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   std::vector<Eigen::Vector3d> yb;
   for (const auto& p : base_ds.points) yb.push_back(R_norm * p.cast<double>());
   // The verification score of an alignment: the new scan's point-to-plane fit to the base.
+  // With it, the plain per-point fit (plane_fit_scores: one pass for both).
   auto verify = [&](const Eigen::Isometry3d& T) {
-    return plane_fit_quality(base_full_index, sample, T, plane_c, config.verification);
+    return plane_fit_scores(base_full_index, sample, T, plane_c, config.verification);
   };
 
   struct Trial {
@@ -166,6 +167,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     IcpResult refine;
     std::size_t overlap_base = 0, overlap_new = 0;
     double rmse_init = 0, share_init = 0, rmse = 0, share = 0, quality = -1, quality_init = -1;
+    double point_fit = -1, point_fit_init = -1;  ///< per point (-1: not computed)
     std::string failure;
     double time_ms = 0.0;
   };
@@ -217,8 +219,20 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     tbb::parallel_invoke(
         [&] { std::tie(t.rmse_init, t.share_init) = overlap_fit(base_index, new_ds, T_init, fit_d); },
         [&] { std::tie(t.rmse, t.share) = overlap_fit(base_index, new_ds, t.refine.T_base_new, fit_d); },
-        [&] { t.quality = verify(t.refine.T_base_new); },
-        [&] { t.quality_init = known_quality_init ? *known_quality_init : verify(T_init); });
+        [&] {
+          const PlaneFitScores s = verify(t.refine.T_base_new);
+          t.quality = s.selection;
+          t.point_fit = s.per_point;
+        },
+        [&] {
+          if (known_quality_init) {
+            t.quality_init = *known_quality_init;
+            return;
+          }
+          const PlaneFitScores s = verify(T_init);
+          t.quality_init = s.selection;
+          t.point_fit_init = s.per_point;
+        });
     return t;
   };
 
@@ -312,11 +326,10 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // 17 -> 18: area-weighted 0.54 -> 0.51 while the refinement moved 3 cm and stayed right).
   const bool per_point = config.verification.weighting == FitWeighting::Points && !config.verification.sparse_base_hits;
   double q_seed = t.quality_init, q_refined = t.quality;
-  if (!per_point)  // the two per-point fits side by side
-    tbb::parallel_invoke([&] { q_seed = plane_fit_quality(base_full_index, sample, t.T_init, plane_c); },
-                         [&] {
-                           q_refined = plane_fit_quality(base_full_index, sample, result.refine.T_base_new, plane_c);
-                         });
+  if (!per_point) {  // from the trial's passes (a seed whose score the screening knew has none)
+    q_refined = t.point_fit;
+    q_seed = t.point_fit_init >= 0 ? t.point_fit_init : plane_fit_quality(base_full_index, sample, t.T_init, plane_c);
+  }
   const bool fits_better = q_refined >= q_seed - 0.01;
   if (!result.refine.converged && result.refine.status == "too_few_correspondences") {
     result.status = "slide_only";

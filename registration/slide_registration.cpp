@@ -243,12 +243,15 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     const double c_score = config.polish_iterations > 0 ? c_fine : c;
     const std::vector<Eigen::Vector3f> polish_points = polish_sample(sample);
     result.hypothesis_fit.assign(result.hypotheses.size(), 0.0);
+    std::vector<double> point_fit(result.hypotheses.size(), 0.0);  // per point, for the answer's report
     std::vector<Eigen::Isometry3d> polished(result.hypotheses.size());
     tbb::parallel_for(std::size_t{0}, result.hypotheses.size(), [&](std::size_t k) {
       const Eigen::Isometry3d& T = result.hypotheses[k].T_base_new;
       polished[k] =
           config.polish_iterations > 0 ? polish_alignment(*index, polish_points, T, c, config.polish_iterations) : T;
-      result.hypothesis_fit[k] = plane_fit_quality(*index, sample, polished[k], c_score, config.verification);
+      const PlaneFitScores s = plane_fit_scores(*index, sample, polished[k], c_score, config.verification);
+      result.hypothesis_fit[k] = s.selection;
+      point_fit[k] = s.per_point;
     });
     // In the curve's order, but those that turn the robot round after those that do not (turns_around
     // in verification.hpp): a turnaround must fit clearly better to be chosen.
@@ -262,7 +265,7 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     result.hypothesis_chosen = static_cast<int>(best_k);
     // The answer's fit per point at the scale it was scored at (the share of the new scan that fits),
     // as fusion reports it: comparable across pairs, unlike an area-weighted selection score.
-    result.verification_quality = plane_fit_quality(*index, sample, polished[best_k], c_score);
+    result.verification_quality = point_fit[best_k];
     std::rotate(result.hypotheses.begin(), result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k),
                 result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k) + 1);
     result.new_axis_reversed = result.hypotheses.front().new_axis_reversed;

@@ -61,10 +61,16 @@ SurfacePlanes::Plane SurfacePlanes::plane(std::size_t i) const {
   return plane;
 }
 
-double plane_fit_quality(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
-                         const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options) {
-  if (sample.empty() || base.cloud().empty()) return 0.0;
-  double cost = 0.0, weight_sum = 0.0;
+namespace {
+/// plane_fit_quality under `options` and, when `plain` is given, under the default options into it:
+/// each accumulator sees the additions a call of its own would make, in the same order.
+double fit_pass(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T,
+                double c, const PlaneFitOptions& options, double* plain) {
+  if (sample.empty() || base.cloud().empty()) {
+    if (plain) *plain = 0.0;
+    return 0.0;
+  }
+  double cost = 0.0, weight_sum = 0.0, plain_cost = 0.0;
   for (const auto& pf : sample) {
     double w = 1.0;
     switch (options.weighting) {
@@ -87,22 +93,41 @@ double plane_fit_quality(const SurfacePlanes& base, const std::vector<Eigen::Vec
     // cached plane is as good for the polish's steps but, a spacing away on a sparse base, scores
     // lower and separates hypotheses less (simulated hall: fits 0.04 lower, pair 16 -> 17 reversed).
     const auto nn = base.index().knn(p, kPlaneNeighbours);
-    double r2 = c * c;
-    bool hit = nn.size() >= 5 && nn.front().squared_distance_m2 <= 9.0 * c * c;
+    double r2 = c * c, plain_r2 = c * c;
+    const bool near_hit = nn.size() >= 5 && nn.front().squared_distance_m2 <= 9.0 * c * c;
+    bool hit = near_hit;
     if (!hit && options.sparse_base_hits && nn.size() >= 5) {
       // The base's local spacing: k points spread evenly over the disc of the k-th neighbour's radius.
       const double spacing2 = nn.back().squared_distance_m2 / (double(nn.size()) / M_PI);
       hit = nn.front().squared_distance_m2 <= spacing2;
     }
-    if (hit) {
+    if (hit || (plain && near_hit)) {
       const SurfacePlanes::Plane plane = local_plane(base.cloud(), nn);
       const double r = plane.normal.dot(p - plane.mean);
-      r2 = std::min(r * r, c * c);
+      const double fitted = std::min(r * r, c * c);
+      if (hit) r2 = fitted;
+      if (near_hit) plain_r2 = fitted;
     }
     cost += w * r2;
     weight_sum += w;
+    plain_cost += plain_r2;
   }
+  if (plain) *plain = options.cached_planes ? fit_pass(base, sample, T, c, {}, nullptr)
+                                            : 1.0 - plain_cost / (c * c * double(sample.size()));
   return weight_sum > 0.0 ? 1.0 - cost / (c * c * weight_sum) : 0.0;
+}
+}  // namespace
+
+double plane_fit_quality(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
+                         const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options) {
+  return fit_pass(base, sample, T, c, options, nullptr);
+}
+
+PlaneFitScores plane_fit_scores(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
+                                const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options) {
+  PlaneFitScores s;
+  s.selection = fit_pass(base, sample, T, c, options, &s.per_point);
+  return s;
 }
 
 Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,

@@ -83,6 +83,17 @@ struct PlaneFitOptions {
 double plane_fit_quality(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
                          const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options = {});
 
+/// Two scores of one alignment from one pass over the sample: `selection` under `options` and
+/// `per_point` under the default options (the share of the new scan that fits, which min_fit and the
+/// reports use). The same numbers as two plane_fit_quality calls, for the nearest-neighbour searches
+/// and plane fits of one (with `options.cached_planes` the per-point score still takes each point's
+/// own planes, in a second pass).
+struct PlaneFitScores {
+  double selection = 0.0, per_point = 0.0;
+};
+PlaneFitScores plane_fit_scores(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
+                                const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options);
+
 /// `T` polished by `iterations` Gauss-Newton steps of the sample's point-to-plane residuals against
 /// the base's local planes (the cached plane of the nearest base point within 3c, SurfacePlanes), each
 /// residual weighted by Cauchy's loss at scale c, damped so a direction the planes leave free (along a

@@ -530,6 +530,33 @@ TEST(Verification, SparseBaseIsNoEvidenceAgainstAnAlignment) {
               0.0, 1e-9);
 }
 
+TEST(Verification, OnePassGivesTheSelectionAndThePerPointFit) {
+  // The analytic cases above, both scores from one pass. On the 10 cm grid with points 1 cm above it
+  // (cell centres, 7 cm from the nearest base point): sparse hits score 1 - 0.25, the plain per-point
+  // score calls them misses (0). On the 1 cm grid, area weighting: two points fit, two miss by 0.5 m.
+  const double c = 0.02;
+  const PointCloud sparse = grid_plane(0.10);
+  const SurfacePlanes sparse_index(sparse);
+  std::vector<Eigen::Vector3f> lifted;
+  for (int i = -5; i < 5; ++i)
+    for (int j = -5; j < 5; ++j) lifted.emplace_back(0.1f * i + 0.05f, 0.1f * j + 0.05f, 0.01f);
+  const auto I = Eigen::Isometry3d::Identity();
+  for (bool cached : {false, true}) {
+    const PlaneFitScores s = plane_fit_scores(sparse_index, lifted, I, c, {FitWeighting::Points, true, cached});
+    EXPECT_NEAR(s.selection, 0.75, 1e-4) << cached;
+    EXPECT_NEAR(s.per_point, 0.0, 1e-9) << cached;
+  }
+  const PointCloud dense = grid_plane(0.01);
+  const SurfacePlanes index(dense);
+  const std::vector<Eigen::Vector3f> sample = {{0.4f, 0, 0}, {-0.9f, 0, 0}, {-0.5f, 0, 0.5f}, {0.45f, 0, 0.5f}};
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() = Eigen::Vector3d(0.505, 0.005, 0);
+  const double w_fit = 0.4 * 0.4 + 0.9 * 0.9, w_miss = 0.5 * 0.5 * 2 + 0.45 * 0.45 + 0.5 * 0.5;
+  const PlaneFitScores s = plane_fit_scores(index, sample, T, c, {FitWeighting::Area, true});
+  EXPECT_NEAR(s.selection, w_fit / (w_fit + w_miss), 1e-4);
+  EXPECT_NEAR(s.per_point, 0.5, 1e-4);
+}
+
 TEST(Verification, ALaterCandidateMustFitClearlyBetter) {
   // By hand, margin 0.02: 0.53 beats 0.50 (by 0.03), 0.52 does not beat 0.53, 0.56 beats 0.53.
   EXPECT_EQ(choose_clearly_better({0.50, 0.51, 0.53, 0.52, 0.56}), 4u);
