@@ -122,6 +122,7 @@ Command add_register_command(CLI::App& root) {
                             {"verified", !s.hypothesis_fit.empty()},
                             {"hypothesis_chosen", s.hypothesis_chosen},
                             {"hypothesis_fit", s.hypothesis_fit},
+                            {"hypothesis_fit_points", s.hypothesis_fit_points},
                             {"verification_quality", s.verification_quality >= 0 ? json(s.verification_quality) : json(nullptr)},
                             {"prealign_roll_rad", s.match.prealign_roll_rad},
                             {"score", s.match.score},

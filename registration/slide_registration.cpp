@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <optional>
 
 #include <tbb/parallel_for.h>
@@ -242,17 +243,33 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     // A polished hypothesis is as exact as the planes allow: scored at the fine scale.
     const double c_score = config.polish_iterations > 0 ? c_fine : c;
     const std::vector<Eigen::Vector3f> polish_points = polish_sample(sample);
-    result.hypothesis_fit.assign(result.hypotheses.size(), 0.0);
-    std::vector<double> point_fit(result.hypotheses.size(), 0.0);  // per point, for the answer's report
-    std::vector<Eigen::Isometry3d> polished(result.hypotheses.size());
-    tbb::parallel_for(std::size_t{0}, result.hypotheses.size(), [&](std::size_t k) {
+    const std::size_t n_hyp = result.hypotheses.size();
+    std::vector<Eigen::Isometry3d> polished(n_hyp);
+    std::vector<PlaneFitSums> sums(n_hyp);
+    // Every hypothesis is scored on the polish's quarter of the sample first; only those within
+    // kPruneFit of the best quarter are scored on the rest (see kPruneFit for the measured margins).
+    tbb::parallel_for(std::size_t{0}, n_hyp, [&](std::size_t k) {
       const Eigen::Isometry3d& T = result.hypotheses[k].T_base_new;
       polished[k] =
           config.polish_iterations > 0 ? polish_alignment(*index, polish_points, T, c, config.polish_iterations) : T;
-      const PlaneFitScores s = plane_fit_scores(*index, sample, polished[k], c_score, config.verification);
-      result.hypothesis_fit[k] = s.selection;
-      point_fit[k] = s.per_point;
+      sums[k] = plane_fit_sums(*index, polish_points, polished[k], c_score, config.verification);
     });
+    double best_quarter = -std::numeric_limits<double>::infinity();
+    for (const PlaneFitSums& s : sums) best_quarter = std::max(best_quarter, s.scores(c_score).selection);
+    std::vector<char> scored_fully(n_hyp, 0);
+    for (std::size_t k = 0; k < n_hyp; ++k)
+      scored_fully[k] = sums[k].scores(c_score).selection >= best_quarter - kPruneFit;
+    const std::vector<Eigen::Vector3f> rest_points = polish_sample_rest(sample);
+    tbb::parallel_for(std::size_t{0}, n_hyp, [&](std::size_t k) {
+      if (scored_fully[k])
+        sums[k] += plane_fit_sums(*index, rest_points, polished[k], c_score, config.verification);
+    });
+    result.hypothesis_fit.assign(n_hyp, 0.0);
+    result.hypothesis_fit_points.assign(n_hyp, 0);
+    for (std::size_t k = 0; k < n_hyp; ++k) {
+      result.hypothesis_fit[k] = sums[k].scores(c_score).selection;
+      result.hypothesis_fit_points[k] = sums[k].points;
+    }
     // In the curve's order, but those that turn the robot round after those that do not (turns_around
     // in verification.hpp): a turnaround must fit clearly better to be chosen.
     std::vector<std::size_t> order(result.hypotheses.size());
@@ -260,12 +277,13 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     std::stable_partition(order.begin(), order.end(),
                           [&](std::size_t k) { return !turns_around(result.hypotheses[k].T_base_new, g_base); });
     std::vector<double> fits_in_order;
-    for (std::size_t k : order) fits_in_order.push_back(result.hypothesis_fit[k]);
+    for (std::size_t k : order)
+      fits_in_order.push_back(scored_fully[k] ? result.hypothesis_fit[k] : -std::numeric_limits<double>::infinity());
     const std::size_t best_k = order[choose_clearly_better(fits_in_order)];
     result.hypothesis_chosen = static_cast<int>(best_k);
     // The answer's fit per point at the scale it was scored at (the share of the new scan that fits),
     // as fusion reports it: comparable across pairs, unlike an area-weighted selection score.
-    result.verification_quality = point_fit[best_k];
+    result.verification_quality = sums[best_k].scores(c_score).per_point;
     std::rotate(result.hypotheses.begin(), result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k),
                 result.hypotheses.begin() + static_cast<std::ptrdiff_t>(best_k) + 1);
     result.new_axis_reversed = result.hypotheses.front().new_axis_reversed;

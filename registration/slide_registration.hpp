@@ -80,6 +80,9 @@ struct SlideRegistrationResult {
   /// chosen one was moved to the front), the index chosen, and the answer's (polished) fit per point,
   /// the share of the new scan that fits; -1 when not verified.
   std::vector<double> hypothesis_fit;
+  /// The sample points each hypothesis_fit was scored on: the whole sample, or a quarter of it for a
+  /// hypothesis that scored more than kPruneFit below the best on that quarter (not a candidate).
+  std::vector<std::size_t> hypothesis_fit_points;
   int hypothesis_chosen = 0;
   double verification_quality = -1.0;
   double d_m = 0.0;                ///< d of the answer (the chosen hypothesis; match.d_m is the curve's best)

@@ -62,14 +62,12 @@ SurfacePlanes::Plane SurfacePlanes::plane(std::size_t i) const {
 }
 
 namespace {
-/// plane_fit_quality under `options` and, when `plain` is given, under the default options into it:
+/// The sums of plane_fit_quality under `options` and, with `plain`, of the default options' score:
 /// each accumulator sees the additions a call of its own would make, in the same order.
-double fit_pass(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T,
-                double c, const PlaneFitOptions& options, double* plain) {
-  if (sample.empty() || base.cloud().empty()) {
-    if (plain) *plain = 0.0;
-    return 0.0;
-  }
+PlaneFitSums fit_sums(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T,
+                      double c, const PlaneFitOptions& options, bool plain) {
+  PlaneFitSums sums;
+  if (sample.empty() || base.cloud().empty()) return sums;
   double cost = 0.0, weight_sum = 0.0, plain_cost = 0.0;
   for (const auto& pf : sample) {
     double w = 1.0;
@@ -112,22 +110,42 @@ double fit_pass(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& s
     weight_sum += w;
     plain_cost += plain_r2;
   }
-  if (plain) *plain = options.cached_planes ? fit_pass(base, sample, T, c, {}, nullptr)
-                                            : 1.0 - plain_cost / (c * c * double(sample.size()));
-  return weight_sum > 0.0 ? 1.0 - cost / (c * c * weight_sum) : 0.0;
+  sums.cost = cost;
+  sums.weight = weight_sum;
+  sums.points = sample.size();
+  if (plain) sums.plain_cost = options.cached_planes ? fit_sums(base, sample, T, c, {}, false).cost : plain_cost;
+  return sums;
 }
 }  // namespace
 
+PlaneFitSums& PlaneFitSums::operator+=(const PlaneFitSums& o) {
+  cost += o.cost;
+  weight += o.weight;
+  plain_cost += o.plain_cost;
+  points += o.points;
+  return *this;
+}
+
+PlaneFitScores PlaneFitSums::scores(double c) const {
+  PlaneFitScores s;
+  s.selection = weight > 0.0 ? 1.0 - cost / (c * c * weight) : 0.0;
+  s.per_point = points > 0 ? 1.0 - plain_cost / (c * c * double(points)) : 0.0;
+  return s;
+}
+
 double plane_fit_quality(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
                          const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options) {
-  return fit_pass(base, sample, T, c, options, nullptr);
+  return fit_sums(base, sample, T, c, options, false).scores(c).selection;
+}
+
+PlaneFitSums plane_fit_sums(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
+                            const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options) {
+  return fit_sums(base, sample, T, c, options, true);
 }
 
 PlaneFitScores plane_fit_scores(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
                                 const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options) {
-  PlaneFitScores s;
-  s.selection = fit_pass(base, sample, T, c, options, &s.per_point);
-  return s;
+  return plane_fit_sums(base, sample, T, c, options).scores(c);
 }
 
 Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
@@ -188,6 +206,13 @@ std::size_t choose_clearly_better(const std::vector<double>& fits, double margin
 std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& sample) {
   std::vector<Eigen::Vector3f> out;
   for (std::size_t i = 0; i < sample.size(); i += 4) out.push_back(sample[i]);
+  return out;
+}
+
+std::vector<Eigen::Vector3f> polish_sample_rest(const std::vector<Eigen::Vector3f>& sample) {
+  std::vector<Eigen::Vector3f> out;
+  for (std::size_t i = 0; i < sample.size(); ++i)
+    if (i % 4 != 0) out.push_back(sample[i]);
   return out;
 }
 

@@ -94,6 +94,17 @@ struct PlaneFitScores {
 PlaneFitScores plane_fit_scores(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
                                 const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options);
 
+/// The sums behind plane_fit_scores, so that a sample scored in parts adds up: the scores of the sums
+/// of two parts are those of the two parts together (up to the order of the additions).
+struct PlaneFitSums {
+  double cost = 0.0, weight = 0.0, plain_cost = 0.0;
+  std::size_t points = 0;
+  PlaneFitSums& operator+=(const PlaneFitSums& o);
+  PlaneFitScores scores(double c) const;
+};
+PlaneFitSums plane_fit_sums(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
+                            const Eigen::Isometry3d& T, double c, const PlaneFitOptions& options);
+
 /// `T` polished by `iterations` Gauss-Newton steps of the sample's point-to-plane residuals against
 /// the base's local planes (the cached plane of the nearest base point within 3c, SurfacePlanes), each
 /// residual weighted by Cauchy's loss at scale c, damped so a direction the planes leave free (along a
@@ -113,6 +124,13 @@ bool turns_around(const Eigen::Isometry3d& T, const Eigen::Vector3d& gravity = -
 
 /// How much better a later candidate must fit to displace an earlier one (choose_clearly_better).
 constexpr double kClearlyBetterFit = 0.02;
+/// A hypothesis whose score on a quarter of the verification sample (polish_sample) lies more than this
+/// below the best quarter's is not scored on the rest (slide verification). The answer scores within
+/// kClearlyBetterFit of the best whole-sample score (choose_clearly_better). Measured on the 993
+/// hypotheses of 141 simulated pairs: a quarter's score relative to the best moves by up to 0.15 on the
+/// whole sample (99 % within 0.105; the area weighting makes the far points count most); at 0.3 half of
+/// the hypotheses are cut and the closest of them scores 0.23 below the best on the whole sample.
+constexpr double kPruneFit = 0.3;
 
 /// Of candidates listed in order of preference with fits `fits`, the position of the chosen one: the
 /// first, displaced by any later one that fits better by more than `margin` (and so on from it).
@@ -123,6 +141,8 @@ std::size_t choose_clearly_better(const std::vector<double>& fits, double margin
 /// The subset of a verification sample polish_alignment runs on: every 4th point (about 1000); the
 /// polish needs far fewer points than the score.
 std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& sample);
+/// The points of `sample` that polish_sample leaves out (the other three in four).
+std::vector<Eigen::Vector3f> polish_sample_rest(const std::vector<Eigen::Vector3f>& sample);
 
 /// The surface noise of a scan: the median, over about `n` of its points, of the RMS distance of the
 /// 10 nearest points from their PCA plane (m).

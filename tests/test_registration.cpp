@@ -557,6 +557,29 @@ TEST(Verification, OnePassGivesTheSelectionAndThePerPointFit) {
   EXPECT_NEAR(s.per_point, 0.5, 1e-4);
 }
 
+TEST(Verification, ScoresOfASampleInPartsAddUp) {
+  // A quarter (polish_sample) and the rest (polish_sample_rest) partition the sample; their sums add
+  // up to the whole sample's scores. The sample: cell centres at heights 0-5 cm above a 1 cm grid plane
+  // (some fit, some miss beyond 3c), at varying ranges from the sensor (the area weights differ).
+  const PointCloud base = grid_plane(0.01);
+  const SurfacePlanes index(base);
+  const double c = 0.02;
+  std::vector<Eigen::Vector3f> sample;
+  for (int i = 0; i < 61; ++i) sample.emplace_back(-0.9f + 0.03f * i + 0.005f, 0.005f, 0.001f * float(i % 7) * 8.0f);
+  const std::vector<Eigen::Vector3f> quarter = polish_sample(sample), rest = polish_sample_rest(sample);
+  ASSERT_EQ(quarter.size() + rest.size(), sample.size());
+  const auto I = Eigen::Isometry3d::Identity();
+  const PlaneFitOptions area{FitWeighting::Area, true};
+  PlaneFitSums parts = plane_fit_sums(index, quarter, I, c, area);
+  parts += plane_fit_sums(index, rest, I, c, area);
+  EXPECT_EQ(parts.points, sample.size());
+  EXPECT_NEAR(parts.scores(c).selection, plane_fit_quality(index, sample, I, c, area), 1e-12);
+  EXPECT_NEAR(parts.scores(c).per_point, plane_fit_quality(index, sample, I, c), 1e-12);
+  // Not a trivial case: some points miss, so the score is strictly between 0 and 1.
+  EXPECT_GT(parts.scores(c).per_point, 0.1);
+  EXPECT_LT(parts.scores(c).per_point, 0.9);
+}
+
 TEST(Verification, ALaterCandidateMustFitClearlyBetter) {
   // By hand, margin 0.02: 0.53 beats 0.50 (by 0.03), 0.52 does not beat 0.53, 0.56 beats 0.53.
   EXPECT_EQ(choose_clearly_better({0.50, 0.51, 0.53, 0.52, 0.56}), 4u);
