@@ -150,7 +150,9 @@ Command add_register_command(CLI::App& root) {
                                   {"converged", t.converged},
                                   {"moved_m", (t.T_refined.translation() - t.T_init.translation()).norm()},
                                   {"failure", t.failure},
-                                  {"time_ms", t.time_ms}});
+                                  {"time_ms", t.time_ms},
+                                  {"transform_init", matrix_json(t.T_init)},
+                                  {"transform", matrix_json(t.T_refined)}});
               out["verification"] = {{"quality", r.verification_quality},
                                      {"hypotheses_tried", r.hypotheses_tried},
                                      {"hypothesis_chosen", r.hypothesis_chosen},

@@ -284,14 +284,70 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   for (const auto& [neg_q, k] : order)  // a polished screening score is not the seed's own
     seeds.emplace_back(result.slide.hypotheses[k].T_base_new, polish ? std::nullopt : std::optional<double>(-neg_q));
   if (seeds.size() == n_priors) seeds.emplace_back(result.T_base_new_slide, std::nullopt);
+  // Keep the slide answer when the refinement diverged or fits worse; a refinement that moved far
+  // from the slide answer is kept only if it verifies better than it.
+  const double max_move = config.max_correction_m > 0 ? config.max_correction_m : 2.0 * radius;
+  // The refinement is judged against its seed per point (the share of the new scan that fits), as
+  // the answer's quality is reported: the selection score weighs the far field most, where an
+  // overlap-only refinement may trade a little fit for a better near field (simulated tunnel pair
+  // 17 -> 18: area-weighted 0.54 -> 0.51 while the refinement moved 3 cm and stayed right).
+  const bool per_point = config.verification.weighting == FitWeighting::Points && !config.verification.sparse_base_hits;
+  struct Verdict {
+    double q_seed = 0, q_refined = 0;
+    bool accepted = false;
+    std::string message;  ///< why the refinement was rejected
+  };
+  auto judge = [&](const Trial& t) {
+    Verdict v;
+    v.q_seed = t.quality_init;
+    v.q_refined = t.quality;
+    if (!per_point) {  // from the trial's passes (a seed whose score the screening knew has none)
+      v.q_refined = t.point_fit;
+      v.q_seed = t.point_fit_init >= 0 ? t.point_fit_init : plane_fit_quality(base_full_index, sample, t.T_init, plane_c);
+    }
+    const double moved = pose_error(t.T_init, t.refine.T_base_new).translation_m;
+    if (!t.failure.empty())
+      v.message = t.failure;
+    else if (!t.refine.converged && t.refine.status == "too_few_correspondences")
+      v.message = "refinement found too few correspondences";
+    else if (v.q_refined < v.q_seed - 0.01)
+      v.message = "refinement fitted the overlap worse: rejected";
+    else if (moved > max_move && v.q_refined < v.q_seed + 0.05)
+      v.message = "refinement moved the estimate " + std::to_string(moved) + " m, more than " +
+                  std::to_string(max_move) + " m, without fitting clearly better: rejected";
+    else
+      v.accepted = true;
+    return v;
+  };
+
+  // The priors and the best slide seed first, side by side. The other seeds are refined only when
+  // that round leaves a doubt: the slide match was ambiguous, or the round's choice was not accepted
+  // or fits less than confident_fit of the new scan. Measured on the 141 simulated pairs (session 8,
+  // every seed refined): the first slide seed was chosen on all of them, and the other trials took 83 %
+  // of the refinement's time.
   std::vector<Trial> trials(seeds.size());
-  tbb::parallel_for(std::size_t{0}, seeds.size(), std::size_t{1},
-                    [&](std::size_t k) { trials[k] = run(seeds[k].first, seeds[k].second); });
+  auto refine_seeds = [&](std::size_t from, std::size_t to) {
+    tbb::parallel_for(from, to, std::size_t{1}, [&](std::size_t k) { trials[k] = run(seeds[k].first, seeds[k].second); });
+  };
   // A later hypothesis must verify clearly better (kClearlyBetterFit): trials that reach the same
   // alignment keep the order of the seeds.
-  std::vector<double> qualities;
-  for (const Trial& tr : trials) qualities.push_back(tr.quality);
-  const std::size_t best = choose_clearly_better(qualities);
+  auto choose = [&](std::size_t n) {
+    std::vector<double> qualities;
+    for (std::size_t k = 0; k < n; ++k) qualities.push_back(trials[k].quality);
+    return choose_clearly_better(qualities);
+  };
+  std::size_t tried = std::min(seeds.size(), n_priors + 1);
+  refine_seeds(0, tried);
+  std::size_t best = choose(tried);
+  std::optional<Verdict> verdict = judge(trials[best]);
+  if (tried < seeds.size() && (result.slide.status == SlideStatus::ambiguous || !verdict->accepted ||
+                               verdict->q_refined < config.confident_fit)) {
+    refine_seeds(tried, seeds.size());
+    tried = seeds.size();
+    const std::size_t b = choose(tried);
+    if (b != best) best = b, verdict.reset();
+  }
+  trials.resize(tried);
   result.hypotheses_tried = trials.size();
   for (const Trial& tr : trials)
     result.trials.push_back({tr.T_init, tr.refine.T_base_new, tr.share_init, tr.rmse_init, tr.share, tr.rmse,
@@ -315,32 +371,11 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   result.degeneracy = analyze_degeneracy(result.refine.hessian, result.base_axis_direction, config.degeneracy);
   result.overlap_rmse_slide_m = t.rmse_init;
   result.overlap_rmse_refined_m = t.rmse;
-
-  // Keep the slide answer when the refinement diverged or fits worse; a refinement that moved far
-  // from the slide answer is kept only if it verifies better than it.
-  const double max_move = config.max_correction_m > 0 ? config.max_correction_m : 2.0 * radius;
-  const double moved = pose_error(result.T_base_new_slide, result.refine.T_base_new).translation_m;
-  // The refinement is judged against its seed per point (the share of the new scan that fits), as
-  // the answer's quality is reported: the selection score weighs the far field most, where an
-  // overlap-only refinement may trade a little fit for a better near field (simulated tunnel pair
-  // 17 -> 18: area-weighted 0.54 -> 0.51 while the refinement moved 3 cm and stayed right).
-  const bool per_point = config.verification.weighting == FitWeighting::Points && !config.verification.sparse_base_hits;
-  double q_seed = t.quality_init, q_refined = t.quality;
-  if (!per_point) {  // from the trial's passes (a seed whose score the screening knew has none)
-    q_refined = t.point_fit;
-    q_seed = t.point_fit_init >= 0 ? t.point_fit_init : plane_fit_quality(base_full_index, sample, t.T_init, plane_c);
-  }
-  const bool fits_better = q_refined >= q_seed - 0.01;
-  if (!result.refine.converged && result.refine.status == "too_few_correspondences") {
+  if (!verdict) verdict = judge(t);
+  const double q_seed = verdict->q_seed, q_refined = verdict->q_refined;
+  if (!verdict->accepted) {
     result.status = "slide_only";
-    result.message = "refinement found too few correspondences";
-  } else if (!fits_better) {
-    result.status = "slide_only";
-    result.message = "refinement fitted the overlap worse: rejected";
-  } else if (moved > max_move && q_refined < q_seed + 0.05) {
-    result.status = "slide_only";
-    result.message = "refinement moved the estimate " + std::to_string(moved) + " m, more than " +
-                     std::to_string(max_move) + " m, without fitting clearly better: rejected";
+    result.message = verdict->message;
   } else {
     result.refinement_accepted = true;
     result.T_base_new = result.refine.T_base_new;  // line 25: the refined composition

@@ -61,6 +61,11 @@ struct FusionConfig {
   /// unpolished / best 4 polished: hall 19 / 19 of 22, tunnel seeds 1 and 2 21 / 21, mine 20 / 20;
   /// best 3 polished: hall 18. Best 4 saves a third of the refinement (150k pair 349 -> 236 ms).
   int refine_hypotheses = 4;
+  /// The priors and the best of those hypotheses are refined first; the rest only when the slide match
+  /// was ambiguous or that round's answer was rejected or fits less than this share of the new scan
+  /// per point (the command's warning line: correct simulated pairs fit 0.53 and up). Above 1: every
+  /// one of them is refined.
+  double confident_fit = 0.5;
   /// How the verification judges the fit (see PlaneFitOptions). Area weighting alone: the simulated
   /// hall's fusion pairs under 10 cm 15 -> 16 of 22 with 3 refined, unpolished seeds (measured at
   /// 91e0141); per point, an alignment that puts the two sensors together wins. Sparse-base hits on top (every

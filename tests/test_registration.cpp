@@ -832,6 +832,25 @@ TEST(SimulatedTunnel, SlideVerificationDoesNotTakeTheReversedScan) {
   EXPECT_LT(register_simulated(sim, 1, PairMethod::Slide).error_m, 0.30);
 }
 
+TEST(SimulatedTunnel, FusionRefinesTheOtherSeedsOnlyWhenInDoubt) {
+  // Seed 1's pair 1 -> 2: the first slide seed refines to a fit above confident_fit, so it is the only
+  // trial; with confident_fit above any fit every seed is refined (the doubtful path) and the answer
+  // is the same alignment. Both against the ground truth.
+  const SimulatedRun sim = simulate_run("tunnel", "--scans 3 --forward --seed 1");
+  ASSERT_EQ(sim.T_world.size(), 3u);
+  const auto [base, nw, truth] = sim.pair(1);
+  PairConfig confident, doubtful;
+  doubtful.fusion.confident_fit = 1.01;
+  const PairResult a = register_pair(base, nw, PairMethod::Fusion, confident);
+  const PairResult b = register_pair(base, nw, PairMethod::Fusion, doubtful, std::nullopt, &a.base_axis, &a.new_axis);
+  ASSERT_TRUE(a.registered && b.registered) << a.status << " / " << b.status;
+  EXPECT_GE(a.verification_quality, confident.fusion.confident_fit);
+  EXPECT_EQ(a.hypotheses_tried, 1u);
+  EXPECT_GE(b.hypotheses_tried, 2u);
+  EXPECT_LT(mean_point_error(nw, a.T_base_new, truth), 0.10);
+  EXPECT_LT(mean_point_error(nw, b.T_base_new, truth), 0.10);
+}
+
 TEST(SimulatedHall, SymmetricCorridorIsNotRegisteredUpsideDownOrReversed) {
   // The simulated hall (seed 1) is a straight corridor of rounded-rectangle section, alike upside down
   // and both ways but for its door recesses. At 1fda19a fusion registered pair 8 -> 9 upside down and
