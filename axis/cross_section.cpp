@@ -230,17 +230,13 @@ std::optional<SectionFit> fit_section(const std::vector<Eigen::Vector2d>& pts, d
                                       double min_radius, double max_radius,
                                       const std::optional<Eigen::Vector2d>& typical_half) {
   const auto rect = fit_rectangle(pts, threshold, typical_half);
-  // The circle must explain kCircleMargin more of the slice than the rectangle: when the rectangle
-  // explains 1 - kCircleMargin or more, no circle can (the same choice, without the RANSAC).
-  constexpr double kCircleMargin = 0.15;
-  if (rect && rect->inlier_fraction + kCircleMargin >= 1.0) return rect;
   const auto circ = fit_circle_ransac(pts, threshold, min_radius, max_radius);
   if (!rect) return circ;
   if (!circ) return rect;
   // The rectangle's centre is the bounding centre (right for rectangles, arches and circles alike); the
   // circle wins only when it explains clearly more of the slice (a round tunnel with part of the hull
   // missing, where extents are one-sided).
-  return circ->inlier_fraction > rect->inlier_fraction + kCircleMargin ? circ : rect;
+  return circ->inlier_fraction > rect->inlier_fraction + 0.15 ? circ : rect;
 }
 
 }  // namespace slidemap
