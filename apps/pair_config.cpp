@@ -159,6 +159,7 @@ const std::map<std::string, Entry>& entries() {
       SM_NUM("fusion.refine_voxel_m", fusion.refine_voxel_m),
       SM_NUM("fusion.max_correction_m", fusion.max_correction_m),
       SM_INT("fusion.refine_hypotheses", fusion.refine_hypotheses, 0, 1000),
+      SM_BOOL("fusion.refine_in_doubt_only", fusion.refine_in_doubt_only),
       SM_NUM("fusion.confident_fit", fusion.confident_fit),
       SM_ENUM("fusion.verification.weighting", fusion.verification.weighting, kFitWeighting),
       SM_BOOL("fusion.verification.sparse_base_hits", fusion.verification.sparse_base_hits),

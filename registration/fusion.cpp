@@ -320,11 +320,8 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     return v;
   };
 
-  // The priors and the best slide seed first, side by side. The other seeds are refined only when
-  // that round leaves a doubt: the slide match was ambiguous, or the round's choice was not accepted
-  // or fits less than confident_fit of the new scan. Measured on the 141 simulated pairs (session 8,
-  // every seed refined): the first slide seed was chosen on all of them, and the other trials took 83 %
-  // of the refinement's time.
+  // Every seed side by side; with refine_in_doubt_only the priors and the best slide seed first, and
+  // the other seeds only when that round leaves a doubt (see FusionConfig).
   std::vector<Trial> trials(seeds.size());
   auto refine_seeds = [&](std::size_t from, std::size_t to) {
     tbb::parallel_for(from, to, std::size_t{1}, [&](std::size_t k) { trials[k] = run(seeds[k].first, seeds[k].second); });
@@ -336,7 +333,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     for (std::size_t k = 0; k < n; ++k) qualities.push_back(trials[k].quality);
     return choose_clearly_better(qualities);
   };
-  std::size_t tried = std::min(seeds.size(), n_priors + 1);
+  std::size_t tried = config.refine_in_doubt_only ? std::min(seeds.size(), n_priors + 1) : seeds.size();
   refine_seeds(0, tried);
   std::size_t best = choose(tried);
   std::optional<Verdict> verdict = judge(trials[best]);

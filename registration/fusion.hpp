@@ -61,10 +61,13 @@ struct FusionConfig {
   /// unpolished / best 4 polished: hall 19 / 19 of 22, tunnel seeds 1 and 2 21 / 21, mine 20 / 20;
   /// best 3 polished: hall 18. Best 4 saves a third of the refinement (150k pair 349 -> 236 ms).
   int refine_hypotheses = 4;
-  /// The priors and the best of those hypotheses are refined first; the rest only when the slide match
-  /// was ambiguous or that round's answer was rejected or fits less than this share of the new scan
-  /// per point (the command's warning line: correct simulated pairs fit 0.53 and up). Above 1: every
-  /// one of them is refined.
+  /// Off by default. On: the priors and the best of those hypotheses are refined first, the rest only
+  /// when the slide match was ambiguous or that round's answer was rejected or fits less than
+  /// `confident_fit` of the new scan per point. On the 141 simulated pairs at full resolution the
+  /// first slide seed was chosen every time (the refinement 2.5x faster, every answer the same); on the
+  /// bench's 0.05 and 0.1 m grids two pairs' first seeds fitted 0.64-0.70 per point and were 1.1-2.9 m
+  /// off while a later seed was right (docs/registration.md): a coarse scan's fit does not tell.
+  bool refine_in_doubt_only = false;
   double confident_fit = 0.5;
   /// How the verification judges the fit (see PlaneFitOptions). Area weighting alone: the simulated
   /// hall's fusion pairs under 10 cm 15 -> 16 of 22 with 3 refined, unpolished seeds (measured at

@@ -694,6 +694,7 @@ INSTANTIATE_TEST_SUITE_P(Methods, FusionRefine, ::testing::Values(RefineMethod::
 
 #include "geometry/io/cloud_io.hpp"
 #include "geometry/io/poses.hpp"
+#include "geometry/voxel_grid.hpp"
 #include "registration/register_pair.hpp"
 
 namespace {
@@ -832,23 +833,39 @@ TEST(SimulatedTunnel, SlideVerificationDoesNotTakeTheReversedScan) {
   EXPECT_LT(register_simulated(sim, 1, PairMethod::Slide).error_m, 0.30);
 }
 
-TEST(SimulatedTunnel, FusionRefinesTheOtherSeedsOnlyWhenInDoubt) {
-  // Seed 1's pair 1 -> 2: the first slide seed refines to a fit above confident_fit, so it is the only
-  // trial; with confident_fit above any fit every seed is refined (the doubtful path) and the answer
-  // is the same alignment. Both against the ground truth.
+TEST(SimulatedTunnel, FusionRefinesTheOtherSeedsOnlyWhenInDoubtIfAsked) {
+  // Seed 1's pair 1 -> 2: by default every screened seed is refined; with refine_in_doubt_only the
+  // first slide seed refines to a fit above confident_fit and is the only trial. Both against the
+  // ground truth.
   const SimulatedRun sim = simulate_run("tunnel", "--scans 3 --forward --seed 1");
   ASSERT_EQ(sim.T_world.size(), 3u);
   const auto [base, nw, truth] = sim.pair(1);
-  PairConfig confident, doubtful;
-  doubtful.fusion.confident_fit = 1.01;
-  const PairResult a = register_pair(base, nw, PairMethod::Fusion, confident);
-  const PairResult b = register_pair(base, nw, PairMethod::Fusion, doubtful, std::nullopt, &a.base_axis, &a.new_axis);
+  PairConfig all, first;
+  first.fusion.refine_in_doubt_only = true;
+  const PairResult a = register_pair(base, nw, PairMethod::Fusion, all);
+  const PairResult b = register_pair(base, nw, PairMethod::Fusion, first, std::nullopt, &a.base_axis, &a.new_axis);
   ASSERT_TRUE(a.registered && b.registered) << a.status << " / " << b.status;
-  EXPECT_GE(a.verification_quality, confident.fusion.confident_fit);
-  EXPECT_EQ(a.hypotheses_tried, 1u);
-  EXPECT_GE(b.hypotheses_tried, 2u);
+  EXPECT_GE(a.hypotheses_tried, 2u);
+  EXPECT_GE(b.verification_quality, first.fusion.confident_fit);
+  EXPECT_EQ(b.hypotheses_tried, 1u);
   EXPECT_LT(mean_point_error(nw, a.T_base_new, truth), 0.10);
   EXPECT_LT(mean_point_error(nw, b.T_base_new, truth), 0.10);
+}
+
+TEST(SimulatedMine, CoarseGridNeedsTheOtherSeeds) {
+  // The bench's mine pair 1 -> 2 on its common 0.1 m grid (simulate mine --scans 4 --seed 1): the
+  // first slide seed refines to an alignment 2.9 m off (near no motion) that still fits 70 % of the
+  // new scan per point; a later seed refines to the truth and fits clearly better. Every seed is
+  // refined by default, so fusion lands under 10 cm.
+  const SimulatedRun sim = simulate_run("mine", "--scans 4 --seed 1");
+  ASSERT_EQ(sim.T_world.size(), 4u);
+  const auto [base_full, nw_full, truth] = sim.pair(1);
+  const PointCloud base = voxel_downsample(base_full, {0.1, VoxelMode::Centroid});
+  const PointCloud nw = voxel_downsample(nw_full, {0.1, VoxelMode::Centroid});
+  const PairResult r = register_pair(base, nw, PairMethod::Fusion, PairConfig{});
+  std::printf("COARSE MINE fusion %.3f m (%s, fit %.2f, %zu trials)\n", mean_point_error(nw_full, r.T_base_new, truth),
+              r.status.c_str(), r.verification_quality, r.hypotheses_tried);
+  EXPECT_LT(mean_point_error(nw_full, r.T_base_new, truth), 0.10);
 }
 
 TEST(SimulatedHall, SymmetricCorridorIsNotRegisteredUpsideDownOrReversed) {
