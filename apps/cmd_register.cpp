@@ -145,7 +145,7 @@ Command add_register_command(CLI::App& root) {
             if (method == PairMethod::Fusion || method == PairMethod::FusionNdt) {
               json trials = json::array();
               for (const FusionTrial& t : r.trials)
-                trials.push_back({{"quality_init", t.quality_init},
+                trials.push_back({{"quality_init", t.quality_init >= 0 ? json(t.quality_init) : json(nullptr)},
                                   {"quality", t.quality},
                                   {"converged", t.converged},
                                   {"moved_m", (t.T_refined.translation() - t.T_init.translation()).norm()},

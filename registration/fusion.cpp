@@ -215,7 +215,9 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     }
     // The fit of the whole new scan to the whole base, before and after: the same yardstick for every
     // hypothesis. A slid alignment keeps its share of overlap in a tunnel, but not the texture: rmse.
-    // Four independent fits, side by side (a trial that runs long then has the other core's help).
+    // Independent fits, side by side (a trial that runs long then has the other core's help). The
+    // seed's own fit is needed only for the chosen trial (seed_fit, below).
+    if (known_quality_init) t.quality_init = *known_quality_init;
     tbb::parallel_invoke(
         [&] { std::tie(t.rmse_init, t.share_init) = overlap_fit(base_index, new_ds, T_init, fit_d); },
         [&] { std::tie(t.rmse, t.share) = overlap_fit(base_index, new_ds, t.refine.T_base_new, fit_d); },
@@ -223,15 +225,6 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
           const PlaneFitScores s = verify(t.refine.T_base_new);
           t.quality = s.selection;
           t.point_fit = s.per_point;
-        },
-        [&] {
-          if (known_quality_init) {
-            t.quality_init = *known_quality_init;
-            return;
-          }
-          const PlaneFitScores s = verify(T_init);
-          t.quality_init = s.selection;
-          t.point_fit_init = s.per_point;
         });
     return t;
   };
@@ -297,13 +290,21 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     bool accepted = false;
     std::string message;  ///< why the refinement was rejected
   };
-  auto judge = [&](const Trial& t) {
+  // The seed's fit of a trial the choice fell on (3 of 4 trials never need it).
+  auto seed_fit = [&](Trial& t) {
+    if (t.point_fit_init >= 0 || !t.failure.empty()) return;
+    const PlaneFitScores s = verify(t.T_init);
+    if (t.quality_init < 0) t.quality_init = s.selection;
+    t.point_fit_init = s.per_point;
+  };
+  auto judge = [&](Trial& t) {
+    seed_fit(t);
     Verdict v;
     v.q_seed = t.quality_init;
     v.q_refined = t.quality;
-    if (!per_point) {  // from the trial's passes (a seed whose score the screening knew has none)
+    if (!per_point) {  // from the trial's and seed_fit's passes
       v.q_refined = t.point_fit;
-      v.q_seed = t.point_fit_init >= 0 ? t.point_fit_init : plane_fit_quality(base_full_index, sample, t.T_init, plane_c);
+      v.q_seed = t.point_fit_init;
     }
     const double moved = pose_error(t.T_init, t.refine.T_base_new).translation_m;
     if (!t.failure.empty())

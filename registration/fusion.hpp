@@ -82,7 +82,9 @@ struct FusionConfig {
 struct FusionTrial {
   Eigen::Isometry3d T_init = Eigen::Isometry3d::Identity(), T_refined = Eigen::Isometry3d::Identity();
   double share_init = 0, rmse_init_m = 0, share = 0, rmse_m = 0;
-  double quality_init = -1, quality = -1;  ///< point-to-plane verification score in [0, 1], before/after
+  /// Point-to-plane verification score in [0, 1] before and after; quality_init is computed for the
+  /// chosen trial only (-1 for the others, unless the screening knew it).
+  double quality_init = -1, quality = -1;
   bool converged = false;
   std::string failure;
   double time_ms = 0.0;  ///< overlap, refinement and verification of this hypothesis
