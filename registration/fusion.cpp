@@ -290,9 +290,10 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     bool accepted = false;
     std::string message;  ///< why the refinement was rejected
   };
-  // The seed's fit of a trial the choice fell on (3 of 4 trials never need it).
+  // The seed's fit of a trial the choice fell on (3 of 4 trials never need it). Per point, a seed
+  // score the screening knew is already the one judge needs.
   auto seed_fit = [&](Trial& t) {
-    if (t.point_fit_init >= 0 || !t.failure.empty()) return;
+    if (t.point_fit_init >= 0 || !t.failure.empty() || (per_point && t.quality_init >= 0)) return;
     const PlaneFitScores s = verify(t.T_init);
     if (t.quality_init < 0) t.quality_init = s.selection;
     t.point_fit_init = s.per_point;

@@ -4,6 +4,7 @@
 #include "geometry/knn_search.hpp"
 #include "registration/verification.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -254,11 +255,11 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
           config.polish_iterations > 0 ? polish_alignment(*index, polish_points, T, c, config.polish_iterations) : T;
       sums[k] = plane_fit_sums(*index, polish_points, polished[k], c_score, config.verification);
     });
-    double best_quarter = -std::numeric_limits<double>::infinity();
-    for (const PlaneFitSums& s : sums) best_quarter = std::max(best_quarter, s.scores(c_score).selection);
+    std::vector<double> quarter(n_hyp);
+    for (std::size_t k = 0; k < n_hyp; ++k) quarter[k] = sums[k].scores(c_score).selection;
+    const double best_quarter = *std::max_element(quarter.begin(), quarter.end());
     std::vector<char> scored_fully(n_hyp, 0);
-    for (std::size_t k = 0; k < n_hyp; ++k)
-      scored_fully[k] = sums[k].scores(c_score).selection >= best_quarter - kPruneFit;
+    for (std::size_t k = 0; k < n_hyp; ++k) scored_fully[k] = quarter[k] >= best_quarter - kPruneFit;
     const std::vector<Eigen::Vector3f> rest_points = polish_sample_rest(sample);
     tbb::parallel_for(std::size_t{0}, n_hyp, [&](std::size_t k) {
       if (scored_fully[k])

@@ -203,16 +203,20 @@ std::size_t choose_clearly_better(const std::vector<double>& fits, double margin
   return best;
 }
 
+namespace {
+constexpr std::size_t kPolishStride = 4;  ///< polish_sample takes every 4th point of the sample
+}  // namespace
+
 std::vector<Eigen::Vector3f> polish_sample(const std::vector<Eigen::Vector3f>& sample) {
   std::vector<Eigen::Vector3f> out;
-  for (std::size_t i = 0; i < sample.size(); i += 4) out.push_back(sample[i]);
+  for (std::size_t i = 0; i < sample.size(); i += kPolishStride) out.push_back(sample[i]);
   return out;
 }
 
 std::vector<Eigen::Vector3f> polish_sample_rest(const std::vector<Eigen::Vector3f>& sample) {
   std::vector<Eigen::Vector3f> out;
   for (std::size_t i = 0; i < sample.size(); ++i)
-    if (i % 4 != 0) out.push_back(sample[i]);
+    if (i % kPolishStride != 0) out.push_back(sample[i]);
   return out;
 }
 
