@@ -2,10 +2,12 @@
 // `slidemap register BASE NEW`: T_base_new by ICP, slide images, or the Fusion algorithm.
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <iomanip>
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <tbb/parallel_invoke.h>
 
 #include "apps/command.hpp"
 #include "apps/pair_config.hpp"
@@ -88,8 +90,27 @@ Command add_register_command(CLI::App& root) {
                                                                     : PairMethod::Fusion;
             std::optional<Eigen::Isometry3d> init;
             if (!opt->init.empty()) init = read_init(opt->init);
-            const io::LoadedCloud base = io::read_cloud(opt->base);
-            const io::LoadedCloud nw = io::read_cloud(opt->cloud_new);
+            // The two scans are read side by side; an error is reported for BASE first, as reading
+            // them in turn would.
+            io::LoadedCloud base, nw;
+            std::exception_ptr base_error, new_error;
+            tbb::parallel_invoke(
+                [&] {
+                  try {
+                    base = io::read_cloud(opt->base);
+                  } catch (...) {
+                    base_error = std::current_exception();
+                  }
+                },
+                [&] {
+                  try {
+                    nw = io::read_cloud(opt->cloud_new);
+                  } catch (...) {
+                    new_error = std::current_exception();
+                  }
+                });
+            if (base_error) std::rethrow_exception(base_error);
+            if (new_error) std::rethrow_exception(new_error);
             const double load_ms =
                 std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
             const PairResult r = register_pair(base.cloud, nw.cloud, method, config, init);

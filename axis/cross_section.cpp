@@ -27,6 +27,11 @@ double rect_distance(const Eigen::Vector2d& p, const Eigen::Vector2d& c, const E
   return std::hypot(std::max(dx, 0.0), std::max(dy, 0.0));
 }
 
+/// fit_section: how much more of a slice the circle must explain than the rectangle to be chosen.
+constexpr double kCircleMargin = 0.15;
+/// fit_section: how far below its refined fraction a sampled circle may score.
+constexpr double kCircleSampleSlack = 0.2;
+
 double quantile(std::vector<double>& v, double q) {
   if (v.empty()) return 0.0;
   const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
@@ -148,22 +153,27 @@ Eigen::Vector2d robust_midrange(std::vector<Eigen::Vector2d> pts, double trim) {
 
 std::optional<SectionFit> fit_circle_ransac(const std::vector<Eigen::Vector2d>& pts, double threshold,
                                             double min_radius, double max_radius, int iterations,
-                                            std::uint32_t seed) {
+                                            std::uint32_t seed, double min_fraction) {
   const std::size_t n = pts.size();
   if (n < 10 || !(threshold > 0)) return std::nullopt;
   std::mt19937 rng(seed);
   std::uniform_int_distribution<std::size_t> pick(0, n - 1);
   // Score on an even subsample: the inlier count of a few hundred points ranks hypotheses well enough.
   const std::size_t stride = std::max<std::size_t>(1, n / 600);
+  const std::size_t scored = (n + stride - 1) / stride;
   std::optional<Eigen::Vector3d> best;
   std::size_t best_score = 0;
-  for (int it = 0; it < iterations; ++it) {
+  // Iterations needed so that a circle with inlier fraction e is drawn from three of its inliers at
+  // least once with probability kCircleConfidence: log(1 - p) / log(1 - e^3).
+  auto needed = [](double e) { return std::log(1.0 - kCircleConfidence) / std::log1p(-e * e * e); };
+  const double limit = min_fraction > 0.0 && min_fraction < 1.0 ? needed(min_fraction) : double(iterations);
+  for (int it = 0; it < iterations && double(it) < limit; ++it) {
     const std::size_t i = pick(rng), j = pick(rng), k = pick(rng);
     if (i == j || j == k || i == k) continue;
     const auto c = circle_from_3(pts[i], pts[j], pts[k]);
     if (!c || (*c)(2) < min_radius || (*c)(2) > max_radius) continue;
     // Scored until it can no longer beat the best (the same choice, sooner).
-    std::size_t score = 0, left = (n + stride - 1) / stride;
+    std::size_t score = 0, left = scored;
     const Eigen::Vector2d centre = c->head<2>();
     const double radius = (*c)(2);
     for (std::size_t m = 0; m < n && score + left > best_score; m += stride, --left)
@@ -230,13 +240,17 @@ std::optional<SectionFit> fit_section(const std::vector<Eigen::Vector2d>& pts, d
                                       double min_radius, double max_radius,
                                       const std::optional<Eigen::Vector2d>& typical_half) {
   const auto rect = fit_rectangle(pts, threshold, typical_half);
-  const auto circ = fit_circle_ransac(pts, threshold, min_radius, max_radius);
+  // The circle is only chosen when it explains kCircleMargin more of the slice than the rectangle, so
+  // the sampling need only be sure not to miss such a circle (kCircleSampleSlack below that, as a
+  // circle through three inliers holds fewer points than the refined one).
+  const double min_fraction = rect ? std::max(0.0, rect->inlier_fraction + kCircleMargin - kCircleSampleSlack) : 0.0;
+  const auto circ = fit_circle_ransac(pts, threshold, min_radius, max_radius, 200, 1, min_fraction);
   if (!rect) return circ;
   if (!circ) return rect;
   // The rectangle's centre is the bounding centre (right for rectangles, arches and circles alike); the
   // circle wins only when it explains clearly more of the slice (a round tunnel with part of the hull
   // missing, where extents are one-sided).
-  return circ->inlier_fraction > rect->inlier_fraction + 0.15 ? circ : rect;
+  return circ->inlier_fraction > rect->inlier_fraction + kCircleMargin ? circ : rect;
 }
 
 }  // namespace slidemap

@@ -11,17 +11,22 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 
 namespace slidemap {
 namespace {
 
-using K = CGAL::Simple_cartesian<double>;
+// The cloud's own float coordinates: the same values as a double kernel would hold, in half the
+// memory, so the tree's splits read half as much (every reported point is still tested in double by
+// OrientedBox::contains, and the cells' bounds are the points' own coordinates or splits between them,
+// so the answers are the same).
+using K = CGAL::Simple_cartesian<float>;
 using Point = K::Point_3;
 using BaseTraits = CGAL::Search_traits_3<K>;
 using PointMap = CGAL::Pointer_property_map<Point>::type;
 using Traits = CGAL::Search_traits_adapter<std::size_t, PointMap, BaseTraits>;
 using Tree = CGAL::Kd_tree<Traits>;
-using Rectangle = CGAL::Kd_tree_rectangle<double, Traits::Dimension>;
+using Rectangle = CGAL::Kd_tree_rectangle<float, Traits::Dimension>;
 // Points per leaf: the answers are the same for any size; 32 instead of CGAL's 10 builds the tree of
 // a 68k-point scan in 10-11 instead of 13.5-17 ms, and 200 slide image boxes take 6.1-6.2 instead of
 // 6.8-7.7 ms (two runs each).
@@ -74,6 +79,28 @@ struct OrientedBoxQuery {
   }
 };
 
+/// Sorts distinct indices ascending: a bitmap over their range, read out word by word (a box's
+/// thousand-odd points span a few thousand indices; std::sort took 3.5 % of a slide registration).
+void sort_unique_indices(std::vector<std::size_t>& v) {
+  if (v.size() < 64) {
+    std::sort(v.begin(), v.end());
+    return;
+  }
+  const auto [lo_it, hi_it] = std::minmax_element(v.begin(), v.end());
+  const std::size_t lo = *lo_it, span = *hi_it - lo + 1;
+  if (span / 64 > 16 * v.size()) {  // sparse over a wide range: the bitmap would cost more
+    std::sort(v.begin(), v.end());
+    return;
+  }
+  std::vector<std::uint64_t> bits((span + 63) / 64, 0);
+  for (std::size_t i : v) bits[(i - lo) >> 6] |= std::uint64_t{1} << ((i - lo) & 63);
+  std::size_t k = 0;
+  for (std::size_t w = 0; w < bits.size(); ++w)
+    for (std::uint64_t word = bits[w]; word != 0; word &= word - 1)
+      v[k++] = lo + 64 * w + static_cast<std::size_t>(__builtin_ctzll(word));
+  v.resize(k);  // the tree reports each point once, so k == v.size()
+}
+
 }  // namespace
 
 bool OrientedBox::contains(const Eigen::Vector3d& p) const {
@@ -107,7 +134,7 @@ std::vector<std::size_t> BoxSearch::query(const OrientedBox& box) const {
   if (impl_->points.empty()) return out;
   OrientedBoxQuery q(box, impl_->points);
   impl_->tree.search(std::back_inserter(out), q);
-  std::sort(out.begin(), out.end());
+  sort_unique_indices(out);
   return out;
 }
 

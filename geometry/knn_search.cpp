@@ -3,6 +3,7 @@
 #include "geometry/knn_search.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <nanoflann.hpp>
 
 #include "geometry/error.hpp"
@@ -87,16 +88,29 @@ Neighbor KnnIndex::nearest(const Eigen::Vector3d& query) const {
 }
 
 std::optional<Neighbor> KnnIndex::nearest_within(const Eigen::Vector3d& query, double max_distance_m) const {
+  return nearest_within(query, max_distance_m, size());
+}
+
+std::optional<Neighbor> KnnIndex::nearest_within(const Eigen::Vector3d& query, double max_distance_m,
+                                                 std::size_t hint) const {
   if (size() == 0 || !(max_distance_m >= 0.0)) return std::nullopt;
   const Eigen::Vector3f q = query.cast<float>();
   std::size_t i = 0;
   float d2 = 0;
   nanoflann::KNNResultSet<float, std::size_t, std::size_t> result(1);
   result.init(&i, &d2);
-  // The search bound starts at the limit (widened for float rounding; the exact test is below in
-  // double) instead of infinity, so farther subtrees are never visited.
+  // The search bound starts at the limit, or at the hint's distance when nearer, instead of infinity,
+  // so farther subtrees are never visited. The tree measures in float from the query rounded to float:
+  // the hint's distance is widened by that rounding (as ICP's bound is), so the hint and any point the
+  // tree finds nearer stay inside and the answer is the same. The exact test is below in double.
   const double r2 = max_distance_m * max_distance_m;
-  d2 = static_cast<float>(r2 * (1.0 + 1e-5) + 1e-12);
+  double bound2 = r2;
+  if (hint < size()) {
+    const double d = std::sqrt(squared_distance((*impl_->adaptor.points)[hint], query)) + 1e-5 +
+                     1e-6 * query.lpNorm<Eigen::Infinity>();
+    bound2 = std::min(bound2, d * d);
+  }
+  d2 = static_cast<float>(bound2 * (1.0 + 1e-5) + 1e-12);
   impl_->tree.findNeighbors(result, q.data(), nanoflann::SearchParams());
   if (result.size() == 0) return std::nullopt;
   const Neighbor nb{i, squared_distance((*impl_->adaptor.points)[i], query)};

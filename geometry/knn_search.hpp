@@ -36,6 +36,10 @@ class KnnIndex {
   /// The nearest point if one lies within `max_distance_m` (inclusive): the same point nearest() finds
   /// then, but the search prunes everything farther (ICP's correspondence search).
   std::optional<Neighbor> nearest_within(const Eigen::Vector3d& query, double max_distance_m) const;
+  /// The same answer, the search starting from the distance to point `hint` (an index into the cloud,
+  /// e.g. the previous iteration's neighbour) when that is nearer than `max_distance_m`: the nearest
+  /// point lies no farther than the hint, so only the pruning changes.
+  std::optional<Neighbor> nearest_within(const Eigen::Vector3d& query, double max_distance_m, std::size_t hint) const;
   /// All points within `radius_m` (inclusive), sorted by distance.
   std::vector<Neighbor> radius(const Eigen::Vector3d& query, double radius_m) const;
 

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "geometry/error.hpp"
+
 namespace slidemap {
 
 namespace {
@@ -34,11 +36,14 @@ SurfacePlanes::SurfacePlanes(const PointCloud& base)
     : cloud_(&base),
       index_(base.points),
       planes_(new Stored[base.size()]),
-      state_(new std::atomic<std::uint8_t>[base.size()]()) {}
+      slot_(new std::atomic<std::uint32_t>[base.size()]()) {
+  if (base.size() >= kStoring) throw Error("SurfacePlanes", "more than 2^32 - 2 base points");
+}
 
 SurfacePlanes::Plane SurfacePlanes::plane(std::size_t i) const {
-  if (state_[i].load(std::memory_order_acquire) == 2) {
-    const Stored& s = planes_[i];
+  const std::uint32_t slot = slot_[i].load(std::memory_order_acquire);
+  if (slot != 0 && slot != kStoring) {
+    const Stored& s = planes_[slot - 1];
     Plane p;
     p.mean = Eigen::Vector3d(s.mean[0], s.mean[1], s.mean[2]);
     p.normal = Eigen::Vector3d(s.normal[0], s.normal[1], s.normal[2]);
@@ -49,14 +54,15 @@ SurfacePlanes::Plane SurfacePlanes::plane(std::size_t i) const {
   }
   // A pure function of i: a thread that loses the race to store it returns its own copy, the same numbers.
   const Plane plane = local_plane(*cloud_, index_.knn(cloud_->points[i].cast<double>(), kPlaneNeighbours));
-  std::uint8_t expected = 0;
-  if (state_[i].compare_exchange_strong(expected, 1, std::memory_order_acq_rel)) {
-    planes_[i] = Stored{{plane.mean.x(), plane.mean.y(), plane.mean.z()},
+  std::uint32_t expected = 0;
+  if (slot_[i].compare_exchange_strong(expected, kStoring, std::memory_order_acq_rel)) {
+    const std::uint32_t k = used_.fetch_add(1, std::memory_order_relaxed);  // at most one per base point
+    planes_[k] = Stored{{plane.mean.x(), plane.mean.y(), plane.mean.z()},
                         {plane.normal.x(), plane.normal.y(), plane.normal.z()},
                         plane.rms,
                         plane.reach2,
                         plane.valid};
-    state_[i].store(2, std::memory_order_release);
+    slot_[i].store(k + 1, std::memory_order_release);
   }
   return plane;
 }
@@ -152,14 +158,18 @@ Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<
                                    const Eigen::Isometry3d& T0, double c, int iterations) {
   Eigen::Isometry3d T = T0;
   if (base.cloud().empty()) return T;
+  // Each sample point's neighbour of the previous step: a step moves the points little, so the search
+  // starts from its distance (the same neighbours, found sooner).
+  std::vector<std::size_t> last(sample.size(), base.cloud().size());
   for (int it = 0; it < iterations; ++it) {
     Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
     std::size_t used = 0;
-    for (const auto& pf : sample) {
-      const Eigen::Vector3d q = T * pf.cast<double>();
-      const auto nb = base.index().nearest_within(q, 3.0 * c);
+    for (std::size_t m = 0; m < sample.size(); ++m) {
+      const Eigen::Vector3d q = T * sample[m].cast<double>();
+      const auto nb = base.index().nearest_within(q, 3.0 * c, last[m]);
       if (!nb) continue;
+      last[m] = nb->index;
       const SurfacePlanes::Plane plane = base.plane(nb->index);
       if (!plane.valid) continue;
       const double r = plane.normal.dot(q - plane.mean);

@@ -37,13 +37,18 @@ class SurfacePlanes {
  private:
   const PointCloud* cloud_;
   KnnIndex index_;
-  /// Left uninitialised until computed (only the planes the queries reach are ever touched).
+  /// Computed planes, packed in the order they were first asked for: left uninitialised, so only the
+  /// memory of the planes the queries reach is ever touched (a slot per base point, scattered over
+  /// 72 bytes each, took one page fault per plane).
   struct Stored {
     double mean[3], normal[3], rms, reach2;
     bool valid;
   };
   std::unique_ptr<Stored[]> planes_;  // written through const plane(): the pointers never change
-  std::unique_ptr<std::atomic<std::uint8_t>[]> state_;  ///< 0 not computed, 1 being stored, 2 ready
+  /// Per base point: 0 not computed, kStoring while being stored, else 1 + its slot in planes_.
+  std::unique_ptr<std::atomic<std::uint32_t>[]> slot_;
+  mutable std::atomic<std::uint32_t> used_{0};  ///< slots taken
+  static constexpr std::uint32_t kStoring = ~std::uint32_t{0};
 };
 
 /// How plane_fit_quality averages its residuals over the sample (points in the new scan's frame, whose

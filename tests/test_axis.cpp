@@ -511,7 +511,7 @@ AxisDistance score(const std::vector<SimScan>& scans, AxisMethod m, const char* 
     const AxisResult r = detect_axis(scans[i].cloud, m);
     if (m == AxisMethod::features && r.status == AxisStatus::no_axis_found &&
         r.message.find("no usable linear feature") != std::string::npos) {
-      std::printf("AXIS_SCORE %s %s %zu no_linear_feature\n", world, method_name(m), i);
+      std::printf("AXIS_SCORE %s %s %zu no_linear_feature (%s)\n", world, method_name(m), i, r.message.c_str());
       if (no_feature) ++*no_feature;
       continue;
     }

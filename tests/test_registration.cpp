@@ -834,22 +834,38 @@ TEST(SimulatedTunnel, SlideVerificationDoesNotTakeTheReversedScan) {
 }
 
 TEST(SimulatedTunnel, FusionRefinesTheOtherSeedsOnlyWhenInDoubtIfAsked) {
-  // Seed 1's pair 1 -> 2: by default every screened seed is refined; with refine_in_doubt_only the
-  // first slide seed refines to a fit above confident_fit and is the only trial. Both against the
-  // ground truth.
-  const SimulatedRun sim = simulate_run("tunnel", "--scans 3 --forward --seed 1");
-  ASSERT_EQ(sim.T_world.size(), 3u);
-  const auto [base, nw, truth] = sim.pair(1);
-  PairConfig all, first;
-  first.fusion.refine_in_doubt_only = true;
-  const PairResult a = register_pair(base, nw, PairMethod::Fusion, all);
-  const PairResult b = register_pair(base, nw, PairMethod::Fusion, first, std::nullopt, &a.base_axis, &a.new_axis);
-  ASSERT_TRUE(a.registered && b.registered) << a.status << " / " << b.status;
-  EXPECT_GE(a.hypotheses_tried, 2u);
-  EXPECT_GE(b.verification_quality, first.fusion.confident_fit);
-  EXPECT_EQ(b.hypotheses_tried, 1u);
-  EXPECT_LT(mean_point_error(nw, a.T_base_new, truth), 0.10);
-  EXPECT_LT(mean_point_error(nw, b.T_base_new, truth), 0.10);
+  // Seed 1's pairs: by default every screened seed is refined; with refine_in_doubt_only the first
+  // slide seed is the only trial when its refinement fits above confident_fit and the slide match is
+  // not ambiguous, and every seed is refined otherwise. Both answers against the ground truth, and
+  // at least one pair must take the single-trial path.
+  const SimulatedRun sim = simulate_run("tunnel", "--scans 4 --forward --seed 1");
+  ASSERT_EQ(sim.T_world.size(), 4u);
+  int single = 0;
+  for (std::size_t k = 0; k + 1 < sim.T_world.size(); ++k) {
+    const auto [base, nw, truth] = sim.pair(k);
+    PairConfig all, first;
+    first.fusion.refine_in_doubt_only = true;
+    const PairResult a = register_pair(base, nw, PairMethod::Fusion, all);
+    const PairResult b = register_pair(base, nw, PairMethod::Fusion, first, std::nullopt, &a.base_axis, &a.new_axis);
+    ASSERT_TRUE(a.registered && b.registered) << k << ": " << a.status << " / " << b.status;
+    ASSERT_FALSE(b.trials.empty());
+    EXPECT_GE(a.hypotheses_tried, 2u) << k;
+    ASSERT_TRUE(b.slide.has_value());
+    if (b.hypotheses_tried == 1) {  // only when the first seed's refinement was trusted
+      EXPECT_NE(b.slide->status, SlideStatus::ambiguous) << k;
+      EXPECT_TRUE(b.refinement_accepted) << k;
+      EXPECT_GE(b.verification_quality, first.fusion.confident_fit) << k;
+      ++single;
+    } else {  // in doubt: every seed
+      EXPECT_EQ(b.hypotheses_tried, a.hypotheses_tried) << k;
+    }
+    if (b.slide->status == SlideStatus::ambiguous) {
+      EXPECT_EQ(b.hypotheses_tried, a.hypotheses_tried) << k;
+    }
+    EXPECT_LT(mean_point_error(nw, a.T_base_new, truth), 0.10) << k;
+    EXPECT_LT(mean_point_error(nw, b.T_base_new, truth), 0.10) << k;
+  }
+  EXPECT_GE(single, 1);
 }
 
 TEST(SimulatedMine, CoarseGridNeedsTheOtherSeeds) {
