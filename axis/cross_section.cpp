@@ -140,7 +140,7 @@ double angular_coverage(const std::vector<Eigen::Vector2d>& pts, const Eigen::Ve
   return static_cast<double>(std::count(hit.begin(), hit.end(), 1)) / sectors;
 }
 
-Eigen::Vector2d robust_midrange(std::vector<Eigen::Vector2d> pts, double trim) {
+Eigen::Vector2d robust_midrange(const std::vector<Eigen::Vector2d>& pts, double trim) {
   if (pts.empty()) return Eigen::Vector2d::Zero();
   std::vector<double> x, y;
   x.reserve(pts.size());

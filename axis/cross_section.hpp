@@ -51,6 +51,6 @@ std::optional<SectionFit> fit_section(const std::vector<Eigen::Vector2d>& pts, d
 double angular_coverage(const std::vector<Eigen::Vector2d>& pts, const Eigen::Vector2d& centre, int sectors);
 
 /// Centre of the band between the low and high `trim` quantiles of each coordinate (midrange).
-Eigen::Vector2d robust_midrange(std::vector<Eigen::Vector2d> pts, double trim);
+Eigen::Vector2d robust_midrange(const std::vector<Eigen::Vector2d>& pts, double trim);
 
 }  // namespace slidemap

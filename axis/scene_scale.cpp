@@ -127,8 +127,14 @@ SceneScale estimate_scene_scale(const PointCloud& cloud) {
   const int slabs = 20;
   const double w = std::max((s.major_max_m - s.major_min_m) / slabs, 1e-6);
   std::vector<std::vector<Eigen::Vector2d>> slab(slabs);
+  auto slab_of = [&](std::size_t i) { return std::clamp(static_cast<int>((u[i] - s.major_min_m) / w), 0, slabs - 1); };
+  {
+    std::vector<std::size_t> count(slabs, 0);
+    for (std::size_t i = 0; i < cloud.size(); ++i) ++count[static_cast<std::size_t>(slab_of(i))];
+    for (int b = 0; b < slabs; ++b) slab[static_cast<std::size_t>(b)].reserve(count[static_cast<std::size_t>(b)]);
+  }
   for (std::size_t i = 0; i < cloud.size(); ++i) {
-    const int b = std::clamp(static_cast<int>((u[i] - s.major_min_m) / w), 0, slabs - 1);
+    const int b = slab_of(i);
     const Eigen::Vector3d d = cloud.points[i].cast<double>() - s.centroid;
     slab[b].emplace_back(d.dot(s.axes.col(1)), d.dot(s.axes.col(2)));
   }
@@ -139,7 +145,7 @@ SceneScale estimate_scene_scale(const PointCloud& cloud) {
     std::vector<double> r;
     r.reserve(pts.size());
     for (const auto& p : pts) r.push_back((p - c).norm());
-    radii.push_back(median(r));
+    radii.push_back(median(std::move(r)));
   }
   s.radius_m = radii.empty() ? std::sqrt(std::max(s.eigenvalues(1), 1e-12)) : median(radii);
   if (!(s.radius_m > 0)) s.radius_m = std::max(s.spacing_m, 1e-3);

@@ -4,6 +4,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <tbb/parallel_for.h>
 
 #include "geometry/error.hpp"
 
@@ -231,11 +232,17 @@ std::vector<Eigen::Vector3f> polish_sample_rest(const std::vector<Eigen::Vector3
 }
 
 double surface_noise(const SurfacePlanes& cloud, std::size_t n) {
-  std::vector<double> rms;
   const std::size_t size = cloud.cloud().size();
   const std::size_t stride = std::max<std::size_t>(1, size / std::max<std::size_t>(1, n));  // verification_sample's
-  for (std::size_t i = 0; i < size; i += stride)
-    if (const auto plane = cloud.plane(i); plane.valid) rms.push_back(plane.rms);
+  // The planes side by side (each is a pure function of its point), collected in order.
+  const std::size_t count = (size + stride - 1) / stride;
+  std::vector<double> each(count, -1.0);
+  tbb::parallel_for(std::size_t{0}, count, [&](std::size_t k) {
+    if (const auto plane = cloud.plane(k * stride); plane.valid) each[k] = plane.rms;
+  });
+  std::vector<double> rms;
+  for (double v : each)
+    if (v >= 0.0) rms.push_back(v);
   if (rms.empty()) return 0.0;
   std::nth_element(rms.begin(), rms.begin() + static_cast<std::ptrdiff_t>(rms.size() / 2), rms.end());
   return rms[rms.size() / 2];
