@@ -181,6 +181,13 @@ std::optional<SectionFit> fit_circle_ransac(const std::vector<Eigen::Vector2d>& 
     if (score > best_score) best_score = score, best = c;
   }
   if (!best) return std::nullopt;
+  if (min_fraction > 0.0 && min_fraction < 1.0) {
+    // A circle that holds less than min_fraction of the points before its refinement is of no use to
+    // the caller either: the refinement (10 passes over every point) is skipped.
+    std::size_t in = 0;
+    for (const auto& p : pts) in += std::abs((p - best->head<2>()).norm() - (*best)(2)) <= threshold;
+    if (double(in) < min_fraction * double(n)) return std::nullopt;
+  }
   // Gauss-Newton on the geometric distance over the current inliers; inliers re-selected each step.
   Eigen::Vector3d q = *best;
   for (int it = 0; it < 10; ++it) {

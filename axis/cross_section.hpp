@@ -25,9 +25,10 @@ struct SectionFit {
 
 /// RANSAC circle (3-point samples) then Gauss-Newton refinement on the inliers. `threshold_m` is the
 /// inlier distance. `min_radius_m` / `max_radius_m` bound plausible circles. Deterministic (fixed seed).
-/// With `min_fraction` in (0, 1), sampling stops early, as in adaptive RANSAC, once a circle holding
-/// that share of the points would have been drawn from three of its inliers with probability
-/// kCircleConfidence (circles holding less are of no use to the caller); otherwise every iteration runs.
+/// With `min_fraction` in (0, 1), circles holding less than that share of the points are of no use to
+/// the caller: sampling stops early, as in adaptive RANSAC, once such a circle would have been drawn
+/// from three of its inliers with probability kCircleConfidence, and when the best circle sampled holds
+/// less it is not refined and nothing is returned. Otherwise every iteration runs.
 std::optional<SectionFit> fit_circle_ransac(const std::vector<Eigen::Vector2d>& pts, double threshold_m,
                                             double min_radius_m, double max_radius_m, int iterations = 200,
                                             std::uint32_t seed = 1, double min_fraction = 1.0);

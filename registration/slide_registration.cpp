@@ -137,14 +137,22 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
                          if (config.verify) index.emplace(base);
                        });
   const double images_wall_ms = ms_since(t_images);
-  SlideMatch best = compare_slide_images(base_images, forward, config.compare);
-  const SlideImageSet* chosen = &forward;
+  // Both orientations of the new scan are compared side by side (each comparison is deterministic on
+  // its own); compare_ms is the wall time of the pair, the mirrored set included.
+  const auto t_compare = std::chrono::steady_clock::now();
+  SlideMatch best, m2;
   SlideImageSet backward;
+  tbb::parallel_invoke([&] { best = compare_slide_images(base_images, forward, config.compare); },
+                       [&] {
+                         if (!config.try_reversed_axis) return;
+                         backward = reversed_slide_images(forward);
+                         m2 = compare_slide_images(base_images, backward, config.compare);
+                       });
+  const double compare_wall_ms = ms_since(t_compare);
+  const SlideImageSet* chosen = &forward;
   SlideMatch other_match;
   const SlideImageSet* other_set = nullptr;
   if (config.try_reversed_axis) {
-    backward = reversed_slide_images(forward);
-    SlideMatch m2 = compare_slide_images(base_images, backward, config.compare);
     if (m2.found && (!best.found || m2.selection < best.selection)) {
       // The rejected orientation's best is a competitor too: a match is only as sure as its margin.
       const double other = best.found ? best.selection : m2.second_selection;
@@ -165,8 +173,8 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   }
   result.base_axis_used = base_images.axis;
   result.new_axis_used = chosen->axis;
-  result.images_ms = images_wall_ms + backward.build_ms;  // the side-by-side block's wall time
-  result.compare_ms = best.compare_ms + other_match.compare_ms;  // both orientations
+  result.images_ms = images_wall_ms;  // the side-by-side block's wall time
+  result.compare_ms = compare_wall_ms;  // both orientations, side by side (the mirrored set included)
   result.match = best;
   if (!best.found) {
     result.status = SlideStatus::too_little_overlap;
