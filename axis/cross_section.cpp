@@ -3,6 +3,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
 
@@ -32,11 +33,33 @@ constexpr double kCircleMargin = 0.15;
 /// fit_section: how far below its refined fraction a sampled circle may score.
 constexpr double kCircleSampleSlack = 0.2;
 
+std::size_t quantile_rank(std::size_t n, double q) {
+  return std::min(n - 1, static_cast<std::size_t>(q * static_cast<double>(n - 1) + 0.5));
+}
+
 double quantile(std::vector<double>& v, double q) {
   if (v.empty()) return 0.0;
-  const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
+  const std::size_t k = quantile_rank(v.size(), q);
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
   return v[k];
+}
+
+/// quantile() at each of `q`, selected in ascending order of rank, each over what the previous
+/// selection left above its rank: the same order statistics in less work.
+template <std::size_t N>
+std::array<double, N> quantiles(std::vector<double>& v, const std::array<double, N>& q) {
+  std::array<double, N> out{};
+  if (v.empty()) return out;
+  std::array<std::size_t, N> rank{}, order{};
+  for (std::size_t j = 0; j < N; ++j) rank[j] = quantile_rank(v.size(), q[j]), order[j] = j;
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return rank[a] < rank[b]; });
+  std::size_t from = 0;
+  for (std::size_t j : order) {
+    std::nth_element(v.begin() + static_cast<std::ptrdiff_t>(from), v.begin() + static_cast<std::ptrdiff_t>(rank[j]), v.end());
+    out[j] = v[rank[j]];
+    from = rank[j];
+  }
+  return out;
 }
 
 /// The dominant peak of a 1D histogram on each side of the median, refined to the mean of its points.
@@ -47,7 +70,7 @@ struct Peaks {
 
 std::optional<Peaks> side_peaks(const std::vector<double>& x, double bin) {
   std::vector<double> s = x;
-  const double lo = quantile(s, 0.002), hi = quantile(s, 0.998), med = quantile(s, 0.5);
+  const auto [lo, med, hi] = quantiles<3>(s, {0.002, 0.5, 0.998});
   if (!(hi - lo > 4 * bin)) return std::nullopt;
   const int nb = static_cast<int>(std::ceil((hi - lo) / bin)) + 1;
   std::vector<double> h(static_cast<std::size_t>(nb), 0.0);
@@ -146,8 +169,8 @@ Eigen::Vector2d robust_midrange(const std::vector<Eigen::Vector2d>& pts, double 
   x.reserve(pts.size());
   y.reserve(pts.size());
   for (const auto& p : pts) x.push_back(p.x()), y.push_back(p.y());
-  const double x0 = quantile(x, trim), x1 = quantile(x, 1 - trim);
-  const double y0 = quantile(y, trim), y1 = quantile(y, 1 - trim);
+  const auto [x0, x1] = quantiles<2>(x, {trim, 1 - trim});
+  const auto [y0, y1] = quantiles<2>(y, {trim, 1 - trim});
   return Eigen::Vector2d(0.5 * (x0 + x1), 0.5 * (y0 + y1));
 }
 
