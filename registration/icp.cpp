@@ -16,6 +16,9 @@
 
 namespace slidemap {
 namespace {
+/// A coarse stage of the schedule ends when a step moves the points less than this share of the next
+/// stage's correspondence distance.
+constexpr double kCoarseStageStep = 0.01;
 
 using Vector6d = Eigen::Matrix<double, 6, 1>;
 
@@ -253,9 +256,20 @@ IcpResult align_icp(const IcpTarget& target, const PointCloud& cloud_new, const 
     return used ? sq / double(used) : 0.0;
   };
 
+  // A stage before the last only has to bring the correspondences within the next stage's distance:
+  // it ends once a step moves the points less than kCoarseStageStep of that distance (rotations
+  // measured at the new cloud's RMS radius); the last stage keeps the configured tolerances.
+  double rms_radius = 0.0;
+  for (const auto& p : cloud_new.points) rms_radius += double(p.squaredNorm());
+  rms_radius = std::sqrt(rms_radius / double(n));
   bool all_converged = true;
   for (std::size_t stage = 0; stage < schedule.size(); ++stage) {
     const double max_d = schedule[stage];
+    double translation_tolerance = config.translation_tolerance_m, rotation_tolerance = config.rotation_tolerance_rad;
+    if (stage + 1 < schedule.size()) {
+      translation_tolerance = std::max(translation_tolerance, kCoarseStageStep * schedule[stage + 1]);
+      rotation_tolerance = std::max(rotation_tolerance, kCoarseStageStep * schedule[stage + 1] / std::max(rms_radius, 1.0));
+    }
     const double scale = config.loss_scale_m > 0 ? config.loss_scale_m : max_d / 3.0;
     double previous_mse = -1.0;
     bool stage_converged = false;
@@ -315,7 +329,7 @@ IcpResult align_icp(const IcpTarget& target, const PointCloud& cloud_new, const 
       }
       T.linear() = Eigen::Quaterniond(T.linear()).normalized().toRotationMatrix();
       const bool small_step =
-          delta.tail<3>().norm() < config.translation_tolerance_m && delta.head<3>().norm() < config.rotation_tolerance_rad;
+          delta.tail<3>().norm() < translation_tolerance && delta.head<3>().norm() < rotation_tolerance;
       const bool flat_error =
           previous_mse >= 0 && std::abs(previous_mse - mse) <= config.relative_error_tolerance * std::max(mse, 1e-30);
       previous_mse = mse;
