@@ -282,6 +282,27 @@ TEST(CrossSection, CircleRansacIgnoresClutter) {
   EXPECT_NEAR(f->coverage, 1.0, 1e-12);
 }
 
+TEST(CrossSection, CircleRansacStopsEarlyOnlyForCirclesOfNoUse) {
+  // A circle holding 300 of 400 points (75 %) and 100 scattered points (seeded): asked for circles
+  // holding at least 60 %, the adaptive sampling (a few dozen samples) still finds the true circle; asked
+  // for 90 %, it returns none, since no circle holds that much.
+  std::vector<Eigen::Vector2d> pts;
+  for (int i = 0; i < 300; ++i) pts.push_back(Eigen::Vector2d(-0.4, 0.1) + 1.5 * Eigen::Vector2d(std::cos(i * 2 * M_PI / 300), std::sin(i * 2 * M_PI / 300)));
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.2, 1.2);
+  for (int i = 0; i < 100; ++i) pts.emplace_back(-0.4 + u(rng), 0.1 + u(rng));
+  const auto useful = fit_circle_ransac(pts, 0.02, 0.5, 5.0, 200, 1, 0.6);
+  ASSERT_TRUE(useful);
+  // Within a millimetre: the scattered points that fall within the 2 cm threshold pull a little.
+  EXPECT_NEAR((useful->centre - Eigen::Vector2d(-0.4, 0.1)).norm(), 0.0, 1e-3);
+  EXPECT_NEAR(useful->radius_m, 1.5, 1e-3);
+  EXPECT_GE(useful->inlier_fraction, 0.75);
+  EXPECT_FALSE(fit_circle_ransac(pts, 0.02, 0.5, 5.0, 200, 1, 0.9));
+  // The sampling is bounded by the confidence rule: log(0.001) / log(1 - 0.6^3) = 28.3 samples hold a
+  // 60 % circle's inliers with probability 0.999.
+  EXPECT_LT(std::log(1.0 - kCircleConfidence) / std::log1p(-0.6 * 0.6 * 0.6), 30.0);
+}
+
 // ---------------------------------------------------------------------------------------------------
 // Every detector.
 
