@@ -165,8 +165,8 @@ IcpResult align_icp(const IcpTarget& target, const PointCloud& cloud_new, const 
   std::vector<Correspondence> corr(n);
   std::vector<Eigen::Vector3d> moved(n);
   // Each point's nearest base point at the previous linearisation: the pose moves little between
-  // iterations, so the nearest point now is at most as far as that one and the search is bounded by it
-  // (the same answer, fewer subtrees visited).
+  // iterations, so the search starts from its distance (KnnIndex::nearest_within's hint: the same
+  // answer, fewer subtrees visited; kNone is no hint).
   constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
   std::vector<std::size_t> previous_nn(n, kNone);
   std::vector<NormalEquations> partial(chunks);
@@ -181,13 +181,7 @@ IcpResult align_icp(const IcpTarget& target, const PointCloud& cloud_new, const 
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
       for (std::size_t i = r.begin(); i != r.end(); ++i) {
         moved[i] = T * cloud_new.points[i].cast<double>();
-        double bound = max_d;
-        // Widened by the points' float rounding (the tree's distances are in float): the previous point,
-        // and the nearest one by the tree's measure, stay inside.
-        if (previous_nn[i] != kNone)
-          bound = std::min(bound, (base.points[previous_nn[i]].cast<double>() - moved[i]).norm() + 1e-5 +
-                                      1e-6 * moved[i].lpNorm<Eigen::Infinity>());
-        const std::optional<Neighbor> nb = index.nearest_within(moved[i], bound);
+        const std::optional<Neighbor> nb = index.nearest_within(moved[i], max_d, previous_nn[i]);
         previous_nn[i] = nb ? nb->index : kNone;
         const bool ok = nb && (config.method == IcpMethod::PointToPoint || !normals[nb->index].isZero()) &&
                         (target_mask.empty() || target_mask[nb->index] != 0);
