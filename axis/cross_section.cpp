@@ -62,6 +62,29 @@ std::array<double, N> quantiles(std::vector<double>& v, const std::array<double,
   return out;
 }
 
+/// The value of rank k (0-based, ascending; quantile_rank's) of v for a rank near either end: a
+/// bounded heap of the k + 1 smallest (or the n - k largest), one pass over v and no copy of it.
+double end_rank_value(const std::vector<double>& v, std::size_t k) {
+  const std::size_t n = v.size();
+  const bool low = k < n / 2;
+  const std::size_t keep = low ? k + 1 : n - k;
+  std::vector<double> heap;
+  heap.reserve(keep);
+  // A max-heap of the smallest for the low end, a min-heap of the largest for the high end.
+  auto worse = [low](double a, double b) { return low ? a < b : a > b; };
+  for (double x : v) {
+    if (heap.size() < keep) {
+      heap.push_back(x);
+      std::push_heap(heap.begin(), heap.end(), worse);
+    } else if (worse(x, heap.front())) {
+      std::pop_heap(heap.begin(), heap.end(), worse);
+      heap.back() = x;
+      std::push_heap(heap.begin(), heap.end(), worse);
+    }
+  }
+  return heap.front();
+}
+
 /// The dominant peak of a 1D histogram on each side of the median, refined to the mean of its points.
 struct Peaks {
   double lo = 0, hi = 0;          ///< refined positions of the two walls
@@ -69,14 +92,44 @@ struct Peaks {
 };
 
 std::optional<Peaks> side_peaks(const std::vector<double>& x, double bin) {
-  std::vector<double> s = x;
-  const auto [lo, med, hi] = quantiles<3>(s, {0.002, 0.5, 0.998});
+  // The two end quantiles from bounded heaps (a few points each): the same order statistics as
+  // selecting them (that took most of the rectangle fit's time).
+  const double lo = end_rank_value(x, quantile_rank(x.size(), 0.002));
+  const double hi = end_rank_value(x, quantile_rank(x.size(), 0.998));
   if (!(hi - lo > 4 * bin)) return std::nullopt;
   const int nb = static_cast<int>(std::ceil((hi - lo) / bin)) + 1;
+  auto bin_of = [&](double v) { return static_cast<int>(std::floor((v - lo) / bin)); };
   std::vector<double> h(static_cast<std::size_t>(nb), 0.0);
+  std::size_t below = 0;
   for (double v : x) {
-    const int b = static_cast<int>(std::floor((v - lo) / bin));
-    if (b >= 0 && b < nb) h[static_cast<std::size_t>(b)] += 1.0;
+    const int b = bin_of(v);
+    if (b < 0) ++below;
+    else if (b < nb) h[static_cast<std::size_t>(b)] += 1.0;
+  }
+  // The median (quantile()'s rank): bin_of is monotone in v, so its bin follows from the counts and it
+  // is selected among that bin's points only; by a full selection if it lies outside the bins.
+  double med = 0.0;
+  {
+    const std::size_t k = quantile_rank(x.size(), 0.5);
+    std::size_t before = below;
+    int in = -1;
+    for (int b = 0; b < nb && k >= before; ++b) {
+      const auto c = static_cast<std::size_t>(h[static_cast<std::size_t>(b)]);
+      if (k < before + c) in = b;
+      else before += c;
+      if (in >= 0) break;
+    }
+    std::vector<double> s;
+    if (in >= 0) {
+      for (double v : x)
+        if (bin_of(v) == in) s.push_back(v);
+      const auto kth = s.begin() + static_cast<std::ptrdiff_t>(k - before);
+      std::nth_element(s.begin(), kth, s.end());
+      med = *kth;
+    } else {
+      s = x;
+      med = quantile(s, 0.5);
+    }
   }
   std::vector<double> hs(h.size(), 0.0);  // 3-bin box smoothing so a wall split over two bins counts whole
   for (int b = 0; b < nb; ++b)
@@ -115,9 +168,14 @@ std::optional<Peaks> side_peaks(const std::vector<double>& x, double bin) {
     for (int d = -1; d <= 1; ++d)
       if (b + d >= 0 && b + d < nb && h[static_cast<std::size_t>(b + d)] > h[static_cast<std::size_t>(braw)]) braw = b + d;
     double c = lo + (braw + 0.5) * bin;
+    // Each step's centre is a point of its window, so every window lies within 2 + 1.5 + 1.5 bins of
+    // the first centre: the points there are gathered once (in order, so the medians are the same).
+    std::vector<double> pool;
+    for (double v : x)
+      if (std::abs(v - c) <= 5.5 * bin) pool.push_back(v);
     for (int it = 0; it < 3; ++it) {
       std::vector<double> near;
-      for (double v : x)
+      for (double v : pool)
         if (std::abs(v - c) <= (it == 0 ? 2.0 : 1.5) * bin) near.push_back(v);
       if (near.empty()) break;
       c = quantile(near, 0.5);

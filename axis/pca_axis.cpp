@@ -16,7 +16,7 @@ AxisResult detect_axis_pca(const PointCloud& cloud, const PcaAxisConfig& cfg) {
       cloud, cfg.assess,
       [&](const PointCloud& working, const SceneScale&, double, std::string& msg)
           -> std::optional<std::vector<Eigen::Vector3d>> {
-        const SceneScale s = estimate_scene_scale(working);
+        const SceneScale s = estimate_scene_scale(working, /*measure_spacing=*/false);  // only its shape is used
         const auto bins = detail::major_axis_bins(working, s, cfg.bin_m ? *cfg.bin_m : s.radius_m / 2.0,
                                                   BinCentre::midrange, cfg.trim);
         if (bins.size() < 2) {

@@ -82,7 +82,7 @@ std::optional<std::vector<Eigen::Vector3d>> projection_curve(const PointCloud& w
                                                              const ProjectionAxisConfig& cfg, std::string& msg)
 {
         // The principal frame of the working cloud itself (the second pass excludes side branches).
-        const SceneScale s = estimate_scene_scale(working);
+        const SceneScale s = estimate_scene_scale(working, /*measure_spacing=*/false);  // only its shape is used
         const double r = s.radius_m;
         const double bin = cfg.bin_m ? *cfg.bin_m : r / 2.0;
         auto bins = detail::major_axis_bins(working, s, bin, cfg.centre, cfg.trim);

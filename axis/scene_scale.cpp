@@ -96,7 +96,7 @@ std::vector<double> nearest_distances(const PointCloud& cloud, const std::vector
 
 }  // namespace
 
-SceneScale estimate_scene_scale(const PointCloud& cloud) {
+SceneScale estimate_scene_scale(const PointCloud& cloud, bool measure_spacing) {
   if (cloud.size() < 10) throw Error("estimate_scene_scale", "needs at least 10 points");
   SceneScale s;
   s.centroid = centroid(cloud);
@@ -109,10 +109,13 @@ SceneScale estimate_scene_scale(const PointCloud& cloud) {
   if (s.axes.determinant() < 0) s.axes.col(2) = -s.axes.col(2);
 
   // Point spacing: median nearest-neighbour distance over an even subsample of up to 4000 points.
-  const std::size_t stride = std::max<std::size_t>(1, cloud.size() / 4000);
-  std::vector<std::size_t> samples;
-  for (std::size_t i = 0; i < cloud.size(); i += stride) samples.push_back(i);
-  s.spacing_m = median(nearest_distances(cloud, samples));
+  auto spacing = [&] {
+    const std::size_t stride = std::max<std::size_t>(1, cloud.size() / 4000);
+    std::vector<std::size_t> samples;
+    for (std::size_t i = 0; i < cloud.size(); i += stride) samples.push_back(i);
+    return median(nearest_distances(cloud, samples));
+  };
+  if (measure_spacing) s.spacing_m = spacing();
 
   // Radius: slabs along the major axis; in each, the median distance from the slab's midrange centre.
   const Eigen::Vector3d e1 = s.axes.col(0);
@@ -148,7 +151,7 @@ SceneScale estimate_scene_scale(const PointCloud& cloud) {
     radii.push_back(median(std::move(r)));
   }
   s.radius_m = radii.empty() ? std::sqrt(std::max(s.eigenvalues(1), 1e-12)) : median(radii);
-  if (!(s.radius_m > 0)) s.radius_m = std::max(s.spacing_m, 1e-3);
+  if (!(s.radius_m > 0)) s.radius_m = std::max(measure_spacing ? s.spacing_m : spacing(), 1e-3);
   return s;
 }
 

@@ -18,8 +18,10 @@ struct SceneScale {
   double major_min_m = 0.0, major_max_m = 0.0;  ///< extent of the points along the major axis
 };
 
-/// Needs at least 10 points (callers check). Deterministic.
-SceneScale estimate_scene_scale(const PointCloud& cloud);
+/// Needs at least 10 points (callers check). Deterministic. Without `measure_spacing`, spacing_m is
+/// left 0 (the nearest-neighbour search is a third of the estimate's time) unless the radius falls
+/// back on it; every other field is the same.
+SceneScale estimate_scene_scale(const PointCloud& cloud, bool measure_spacing = true);
 
 /// Downsampled copy with roughly uniform density: voxel centroids with `voxel_m`, or, when unset,
 /// max(1.5 spacing, radius / 30). Returns the voxel size used.
