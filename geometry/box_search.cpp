@@ -27,10 +27,12 @@ using PointMap = CGAL::Pointer_property_map<Point>::type;
 using Traits = CGAL::Search_traits_adapter<std::size_t, PointMap, BaseTraits>;
 using Tree = CGAL::Kd_tree<Traits>;
 using Rectangle = CGAL::Kd_tree_rectangle<float, Traits::Dimension>;
-// Points per leaf: the answers are the same for any size; 32 instead of CGAL's 10 builds the tree of
-// a 68k-point scan in 10-11 instead of 13.5-17 ms, and 200 slide image boxes take 6.1-6.2 instead of
-// 6.8-7.7 ms (two runs each).
-constexpr unsigned kBucketSize = 32;
+// Points per leaf: the answers are the same for any size. A slide image box (about 4 x 4 x 0.2 m on
+// the simulated tunnel) holds tens of leaves either way, so big leaves cost its query little and save
+// most of the build: a 68k-point scan's tree builds in 8.0 / 4.7 / 4.1 / 3.4 ms with 32 / 256 / 512 /
+// 1024 points per leaf, and its slide images (build included) take 19.4 / 16.4 / 15.9 / 15.7 ms
+// (one core, best of 9; the axis's slices, a coarser cloud, 38 ms with each).
+constexpr unsigned kBucketSize = 256;
 
 /// CGAL fuzzy query object for an oriented box.
 struct OrientedBoxQuery {

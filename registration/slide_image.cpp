@@ -29,9 +29,11 @@ void validate(const SlideImageConfig& c) {
 
 /// 1D Gaussian weights for a continuous coordinate x (in bins), centred kernel truncated at 3 sigma.
 /// Fills `first` (bin index of weights[0]) and `weights` (normalised to sum 1 over the full kernel).
+constexpr double kNarrowerThanABin = 0.35;  ///< a kernel sigma (in bins) below this is a plain histogram bin
+
 void gaussian_1d(double x, double sigma_bins, int& first, std::vector<double>& weights) {
   weights.clear();
-  if (sigma_bins < 0.35) {  // narrower than a bin: plain histogram
+  if (sigma_bins < kNarrowerThanABin) {  // narrower than a bin: plain histogram
     first = static_cast<int>(std::floor(x));
     weights.push_back(1.0);
     return;
@@ -49,16 +51,36 @@ void gaussian_1d(double x, double sigma_bins, int& first, std::vector<double>& w
   for (double& w : weights) w /= sum;
 }
 
-/// Separable Gaussian blur of a rot x rad histogram with sigma_m on the surface: circular along the
-/// rotation bins (sigma in bins grows as 1/r), truncated along the radius.
-std::vector<double> blur_image(const std::vector<double>& hist, double sigma_m, int rot, int rad, double dr,
-                               double dtheta) {
-  const std::size_t bins = hist.size();
-  std::vector<double> tmp(bins, 0.0), out(bins, 0.0), w;
+/// The kernels of a separable Gaussian blur with sigma_m on the surface over a rot x rad histogram:
+/// circular along the rotation bins (sigma in bins grows as 1/r, one kernel per radial bin), truncated
+/// along the radius. The same for every image of a set, so computed once per blur level.
+struct BlurKernels {
+  std::vector<int> rot_first;                  ///< per radial bin
+  std::vector<std::vector<double>> rot_weights;  ///< per radial bin
+  int rad_first = 0;
+  std::vector<double> rad_weights;
+};
+
+BlurKernels blur_kernels(double sigma_m, int rot, int rad, double dr, double dtheta) {
+  BlurKernels k;
+  k.rot_first.resize(static_cast<std::size_t>(rad));
+  k.rot_weights.resize(static_cast<std::size_t>(rad));
   for (int rb = 0; rb < rad; ++rb) {
     const double r_mid = std::max((rb + 0.5) * dr, dr);
-    int first = 0;
-    gaussian_1d(0.5, std::min(sigma_m / (r_mid * dtheta), double(rot)), first, w);
+    gaussian_1d(0.5, std::min(sigma_m / (r_mid * dtheta), double(rot)), k.rot_first[static_cast<std::size_t>(rb)],
+                k.rot_weights[static_cast<std::size_t>(rb)]);
+  }
+  gaussian_1d(0.5, sigma_m / dr, k.rad_first, k.rad_weights);
+  return k;
+}
+
+/// The histogram blurred with `k` (blur_kernels of its rot and rad).
+std::vector<double> blur_image(const std::vector<double>& hist, const BlurKernels& k, int rot, int rad) {
+  const std::size_t bins = hist.size();
+  std::vector<double> tmp(bins, 0.0), out(bins, 0.0);
+  for (int rb = 0; rb < rad; ++rb) {
+    const int first = k.rot_first[static_cast<std::size_t>(rb)];
+    const std::vector<double>& w = k.rot_weights[static_cast<std::size_t>(rb)];
     for (int tb = 0; tb < rot; ++tb) {
       const double v = hist[static_cast<std::size_t>(tb) * rad + rb];
       if (v == 0.0) continue;
@@ -69,8 +91,8 @@ std::vector<double> blur_image(const std::vector<double>& hist, double sigma_m, 
       }
     }
   }
-  int first = 0;
-  gaussian_1d(0.5, sigma_m / dr, first, w);
+  const int first = k.rad_first;
+  const std::vector<double>& w = k.rad_weights;
   for (int tb = 0; tb < rot; ++tb)
     for (int rb = 0; rb < rad; ++rb) {
       const double v = tmp[static_cast<std::size_t>(tb) * rad + rb];
@@ -248,6 +270,10 @@ SlideImageSet make_slide_images(const PointCloud& cloud, const AxisResult& axis_
   if (config.blur_min_m > 0)
     while (n_blur_levels < 12 && config.blur_min_m * std::pow(2.0, n_blur_levels - 1) < config.blur_max_m - 1e-12) ++n_blur_levels;
 
+  std::vector<BlurKernels> level_kernels;
+  if (config.blur == SlideImageConfig::Blur::Matched && config.blur_per_range > 0)
+    for (int l = 0; l < n_blur_levels; ++l)
+      level_kernels.push_back(blur_kernels(config.blur_min_m * std::pow(2.0, l), config.rot_bins, config.rad_bins, dr, dtheta));
   const BoxSearch search(cloud.points);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, 1), [&](const auto& range) {
     std::vector<double> wr, wt;
@@ -304,10 +330,21 @@ SlideImageSet make_slide_images(const PointCloud& cloud, const AxisResult& axis_
         if (config.blur == SlideImageConfig::Blur::PerPoint && config.blur_per_range > 0)
           sigma_m = std::clamp(config.blur_per_range * (p - config.sensor_origin).norm(), config.blur_min_m,
                                config.blur_max_m);
+        const double inten = with_intensity ? cloud.intensity[i] * intensity_scale : 0.0;
+        if (sigma_m / dr < kNarrowerThanABin && sigma_m / (std::max(r, dr) * dtheta) < kNarrowerThanABin) {
+          // Both kernels a single bin (every blur but PerPoint's): gaussian_1d's weights are 1.
+          int tb = static_cast<int>(std::floor(xt)) % config.rot_bins;
+          if (tb < 0) tb += config.rot_bins;
+          const int rb = static_cast<int>(std::floor(xr));
+          if (rb < 0 || rb >= config.rad_bins) continue;
+          const std::size_t idx = static_cast<std::size_t>(tb) * config.rad_bins + static_cast<std::size_t>(rb);
+          hist[idx] += w;
+          if (with_intensity) ihist[idx] += w * inten, wsum[idx] += w;
+          continue;
+        }
         int fr = 0, ft = 0;
         gaussian_1d(xr, sigma_m / dr, fr, wr);
         gaussian_1d(xt, sigma_m / (std::max(r, dr) * dtheta), ft, wt);
-        const double inten = with_intensity ? cloud.intensity[i] * intensity_scale : 0.0;
         for (std::size_t a = 0; a < wt.size(); ++a) {
           int tb = (ft + static_cast<int>(a)) % config.rot_bins;
           if (tb < 0) tb += config.rot_bins;
@@ -325,7 +362,10 @@ SlideImageSet make_slide_images(const PointCloud& cloud, const AxisResult& axis_
       image.valid = used >= config.min_points_per_image;
       const double sigma_here = std::clamp(config.blur_per_range * box_range, config.blur_min_m, config.blur_max_m);
       if (config.blur == SlideImageConfig::Blur::PerImage && config.blur_per_range > 0) {
-        image.histogram = normalized(blur_image(hist, sigma_here, config.rot_bins, config.rad_bins, dr, dtheta), config.normalize);
+        image.histogram = normalized(
+            blur_image(hist, blur_kernels(sigma_here, config.rot_bins, config.rad_bins, dr, dtheta), config.rot_bins,
+                       config.rad_bins),
+            config.normalize);
       } else if (config.blur == SlideImageConfig::Blur::Matched && config.blur_per_range > 0) {
         const int n_levels = n_blur_levels;
         int level = 0;
@@ -334,7 +374,7 @@ SlideImageSet make_slide_images(const PointCloud& cloud, const AxisResult& axis_
         image.levels.assign(static_cast<std::size_t>(n_levels), {});
         for (int l = level; l < n_levels; ++l)
           image.levels[static_cast<std::size_t>(l)] =
-              normalized(blur_image(hist, config.blur_min_m * std::pow(2.0, l), config.rot_bins, config.rad_bins, dr, dtheta),
+              normalized(blur_image(hist, level_kernels[static_cast<std::size_t>(l)], config.rot_bins, config.rad_bins),
                          config.normalize);
         image.histogram = image.levels[static_cast<std::size_t>(level)];
       } else {
