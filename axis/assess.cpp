@@ -36,9 +36,11 @@ struct PolarPoint {
 
 std::vector<PolarPoint> polar_coordinates(const PointCloud& cloud, const NaturalAxis& axis, int sectors) {
   std::vector<PolarPoint> out(cloud.size());
+  std::size_t segment = 0;  // the previous point's: the cloud comes in voxel order, so mostly the same
   for (std::size_t i = 0; i < cloud.size(); ++i) {
     const Eigen::Vector3d p = cloud.points[i].cast<double>();
-    const AxisProjection pr = axis.project(p);
+    const AxisProjection pr = axis.project(p, segment);
+    segment = pr.segment;
     const AxisFrame f = axis.frame_at(pr.s_m);
     const Eigen::Vector3d d = p - f.origin;
     const double x = d.dot(f.lateral), y = d.dot(f.gravity_ref);

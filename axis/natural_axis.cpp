@@ -46,6 +46,12 @@ NaturalAxis::NaturalAxis(std::vector<Eigen::Vector3d> points, std::vector<double
   const std::size_t n = points_.size();
   arc_length_.assign(n, 0.0);
   for (std::size_t i = 1; i < n; ++i) arc_length_[i] = arc_length_[i - 1] + (points_[i] - points_[i - 1]).norm();
+  segment_mid_.resize(n - 1);
+  segment_half_.resize(n - 1);
+  for (std::size_t i = 0; i + 1 < n; ++i) {
+    segment_mid_[i] = 0.5 * (points_[i] + points_[i + 1]);
+    segment_half_[i] = 0.5 * (points_[i + 1] - points_[i]).norm();
+  }
   tangents_.resize(n);
   gravity_refs_.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
@@ -62,24 +68,38 @@ std::size_t NaturalAxis::segment_at(double s) const {
   return std::min(i, points_.size() - 2);
 }
 
-AxisProjection NaturalAxis::project(const Eigen::Vector3d& p) const {
+AxisProjection NaturalAxis::project(const Eigen::Vector3d& p, std::size_t hint) const {
   AxisProjection best;
   if (points_.size() < 2) throw Error("NaturalAxis", "project() on an empty axis");
-  double best_d2 = std::numeric_limits<double>::infinity();
-  for (std::size_t i = 0; i + 1 < points_.size(); ++i) {
+  const std::size_t segments = points_.size() - 1;
+  double best_d2 = std::numeric_limits<double>::infinity(), best_d = best_d2;
+  // The distance to segment i, exactly as a plain scan over the segments measures it; a tie goes to
+  // the lower index, as the scan's first strict minimum does.
+  auto measure = [&](std::size_t i) {
     const Eigen::Vector3d a = points_[i], d = points_[i + 1] - a;
     const double len2 = d.squaredNorm();
     const double u_raw = (p - a).dot(d) / len2;
     const double u = std::clamp(u_raw, 0.0, 1.0);
     const Eigen::Vector3d c = a + u * d;
     const double d2 = (p - c).squaredNorm();
-    if (d2 < best_d2) {
+    if (d2 < best_d2 || (d2 == best_d2 && i < best.segment)) {
       best_d2 = d2;
+      best_d = std::sqrt(d2);
       best.segment = i;
       best.closest = c;
       best.s_m = arc_length_[i] + u * std::sqrt(len2);
       best.beyond_ends = (i == 0 && u_raw < 0.0) || (i + 2 == points_.size() && u_raw > 1.0);
     }
+  };
+  if (hint >= segments) hint = 0;
+  measure(hint);
+  for (std::size_t i = 0; i < segments; ++i) {
+    if (i == hint) continue;
+    // Every point of segment i lies within its half length of its midpoint: it cannot be nearer than
+    // |p - mid| - half. Skipped only when that bound beats the best by far more than rounding.
+    const double reach = best_d + segment_half_[i];
+    if ((p - segment_mid_[i]).squaredNorm() > reach * reach * (1.0 + 1e-9) + 1e-18) continue;
+    measure(i);
   }
   best.distance_m = std::sqrt(best_d2);
   return best;

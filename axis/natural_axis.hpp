@@ -55,8 +55,11 @@ class NaturalAxis {
   double length() const { return arc_length_.empty() ? 0.0 : arc_length_.back(); }
   const Eigen::Vector3d& gravity() const { return gravity_; }
 
-  /// Closest point on the polyline (brute force over segments; axes have hundreds of points).
-  AxisProjection project(const Eigen::Vector3d& p) const;
+  /// Closest point on the polyline: the first segment (lowest index) at the least distance. Segments
+  /// whose bounding sphere lies farther than the best so far are skipped; `hint` (a segment index,
+  /// e.g. the previous point's when points come in spatial order) is measured first, so most are. The
+  /// answer is the same for any hint.
+  AxisProjection project(const Eigen::Vector3d& p, std::size_t hint = 0) const;
   /// Point on the axis at arc length s (clamped to [0, length]), linearly interpolated.
   Eigen::Vector3d point_at(double s_m) const;
   /// Frame at arc length s (clamped): tangent interpolated between the neighbouring points' tangents.
@@ -73,6 +76,9 @@ class NaturalAxis {
   std::size_t segment_at(double s_m) const;
   std::vector<Eigen::Vector3d> points_, tangents_, gravity_refs_;
   std::vector<double> confidence_, arc_length_;
+  /// Per segment [i, i+1]: its midpoint and half length (project's bounding spheres).
+  std::vector<Eigen::Vector3d> segment_mid_;
+  std::vector<double> segment_half_;
   Eigen::Vector3d gravity_ = -Eigen::Vector3d::UnitZ();
 };
 

@@ -226,6 +226,43 @@ TEST(NaturalAxis, ProjectAndResample) {
   EXPECT_THROW(NaturalAxis({{0, 0, 0}, {1, 0, 0}}, {1.0}), Error);
 }
 
+TEST(NaturalAxis, ProjectIsTheFirstNearestSegmentWhateverTheHint) {
+  // A U-turn with a kink and a helix-like end: points near one leg also lie near the other.
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i <= 20; ++i) pts.emplace_back(0.5 * i, 0.0, 0.0);
+  for (int i = 1; i <= 12; ++i) pts.emplace_back(10.0 + 2.0 * std::sin(M_PI * i / 12), 2.0 - 2.0 * std::cos(M_PI * i / 12), 0.1 * i);
+  for (int i = 1; i <= 20; ++i) pts.emplace_back(10.0 - 0.5 * i, 4.0 + 0.3 * std::sin(i), 1.2);
+  const NaturalAxis axis(pts);
+  // The oracle: every segment measured, the first strict minimum kept.
+  auto brute = [&](const Eigen::Vector3d& p) {
+    std::size_t seg = 0;
+    double best = std::numeric_limits<double>::infinity(), s = 0;
+    for (std::size_t i = 0; i + 1 < pts.size(); ++i) {
+      const Eigen::Vector3d a = axis.points()[i], d = axis.points()[i + 1] - a;
+      const double u = std::clamp((p - a).dot(d) / d.squaredNorm(), 0.0, 1.0);
+      const double d2 = (p - (a + u * d)).squaredNorm();
+      if (d2 < best) best = d2, seg = i, s = axis.arc_length()[i] + u * d.norm();
+    }
+    return std::make_tuple(seg, std::sqrt(best), s);
+  };
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> x(-3.0, 15.0), y(-3.0, 7.0), z(-2.0, 3.0);
+  std::vector<Eigen::Vector3d> queries;
+  for (int k = 0; k < 400; ++k) queries.emplace_back(x(rng), y(rng), z(rng));
+  queries.emplace_back(5.0, 2.0, 0.6);  // between the legs
+  queries.emplace_back(2.5, 0.0, 0.0);  // on a vertex: two segments at distance 0, the first wins
+  for (const auto& q : queries) {
+    const auto [seg, dist, s] = brute(q);
+    for (std::size_t hint : {std::size_t{0}, std::size_t{17}, pts.size() - 2, std::size_t{1000}}) {
+      const AxisProjection pr = axis.project(q, hint);
+      ASSERT_EQ(pr.segment, seg) << "hint " << hint;
+      EXPECT_NEAR(pr.distance_m, dist, 1e-12);
+      EXPECT_NEAR(pr.s_m, s, 1e-12);
+    }
+  }
+  EXPECT_EQ(axis.project({2.5, 0.0, 0.0}, 5).segment, 4u);
+}
+
 TEST(Smoothing, PSplineRecoversSmoothCurveAndRejectsOutliers) {
   std::vector<double> t, w;
   Eigen::MatrixXd Y(60, 1);
@@ -268,7 +305,17 @@ TEST(SceneScale, SpacingIsTheMedianNearestNeighbourDistanceOfItsSamples) {
     nn.push_back(best);
   }
   std::nth_element(nn.begin(), nn.begin() + static_cast<std::ptrdiff_t>(nn.size() / 2), nn.end());
-  EXPECT_NEAR(estimate_scene_scale(c).spacing_m, nn[nn.size() / 2], 1e-9);
+  const SceneScale full = estimate_scene_scale(c);
+  EXPECT_NEAR(full.spacing_m, nn[nn.size() / 2], 1e-9);
+  // Without the spacing search every other field is the same.
+  const SceneScale shape = estimate_scene_scale(c, /*measure_spacing=*/false);
+  EXPECT_EQ(shape.spacing_m, 0.0);
+  EXPECT_EQ(shape.radius_m, full.radius_m);
+  EXPECT_EQ(shape.centroid, full.centroid);
+  EXPECT_EQ(shape.axes, full.axes);
+  EXPECT_EQ(shape.eigenvalues, full.eigenvalues);
+  EXPECT_EQ(shape.major_min_m, full.major_min_m);
+  EXPECT_EQ(shape.major_max_m, full.major_max_m);
 }
 
 TEST(CrossSection, CircleRansacIgnoresClutter) {
