@@ -9,6 +9,9 @@
 #include <cmath>
 #include <limits>
 #include <optional>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
 
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
@@ -255,19 +258,35 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     const std::size_t n_hyp = result.hypotheses.size();
     std::vector<Eigen::Isometry3d> polished(n_hyp);
     std::vector<PlaneFitSums> sums(n_hyp);
-    // Every hypothesis is scored on the polish's quarter of the sample first; only those within
-    // kPruneFit of the best quarter are scored on the rest (see kPruneFit for the measured margins).
+    // The polish in two halves: a hypothesis whose fit to the polish's planes after the first half lies
+    // more than polish_prune below the best is polished no further and not scored (see polish_prune).
+    const int steps = config.polish_iterations, first_half = steps >= 2 ? steps / 2 : steps;
+    std::vector<double> half_fit(n_hyp, 0.0);
+    std::vector<char> converged(n_hyp, 0), alive(n_hyp, 1);
     tbb::parallel_for(std::size_t{0}, n_hyp, [&](std::size_t k) {
       const Eigen::Isometry3d& T = result.hypotheses[k].T_base_new;
-      polished[k] =
-          config.polish_iterations > 0 ? polish_alignment(*index, polish_points, T, c, config.polish_iterations) : T;
+      bool done = false;
+      polished[k] = steps > 0 ? polish_alignment(*index, polish_points, T, c, first_half, &half_fit[k], &done) : T;
+      converged[k] = done;
+    });
+    if (steps > 0 && config.polish_prune > 0) {
+      const double best_half = *std::max_element(half_fit.begin(), half_fit.end());
+      for (std::size_t k = 0; k < n_hyp; ++k) alive[k] = half_fit[k] >= best_half - config.polish_prune;
+    }
+    // Every hypothesis left is scored on the polish's quarter of the sample first; only those within
+    // kPruneFit of the best quarter are scored on the rest (see kPruneFit for the measured margins).
+    tbb::parallel_for(std::size_t{0}, n_hyp, [&](std::size_t k) {
+      if (!alive[k]) return;
+      if (steps > first_half && !converged[k])
+        polished[k] = polish_alignment(*index, polish_points, polished[k], c, steps - first_half);
       sums[k] = plane_fit_sums(*index, polish_points, polished[k], c_score, config.verification);
     });
-    std::vector<double> quarter(n_hyp);
-    for (std::size_t k = 0; k < n_hyp; ++k) quarter[k] = sums[k].scores(c_score).selection;
+    std::vector<double> quarter(n_hyp, -std::numeric_limits<double>::infinity());
+    for (std::size_t k = 0; k < n_hyp; ++k)
+      if (alive[k]) quarter[k] = sums[k].scores(c_score).selection;
     const double best_quarter = *std::max_element(quarter.begin(), quarter.end());
     std::vector<char> scored_fully(n_hyp, 0);
-    for (std::size_t k = 0; k < n_hyp; ++k) scored_fully[k] = quarter[k] >= best_quarter - kPruneFit;
+    for (std::size_t k = 0; k < n_hyp; ++k) scored_fully[k] = alive[k] && quarter[k] >= best_quarter - kPruneFit;
     const std::vector<Eigen::Vector3f> rest_points = polish_sample_rest(sample);
     tbb::parallel_for(std::size_t{0}, n_hyp, [&](std::size_t k) {
       if (scored_fully[k])
@@ -290,6 +309,16 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
       fits_in_order.push_back(scored_fully[k] ? result.hypothesis_fit[k] : -std::numeric_limits<double>::infinity());
     const std::size_t best_k = order[choose_clearly_better(fits_in_order)];
     result.hypothesis_chosen = static_cast<int>(best_k);
+    if (const char* dbg = std::getenv("SLIDEMAP_DEBUG_PRUNE")) {  // TEMPORARY: margin statistics
+      if (FILE* f = std::fopen(dbg, "a")) {
+        std::string line;
+        for (std::size_t k = 0; k < n_hyp; ++k)
+          line += std::to_string(half_fit[k]) + "," + std::to_string(quarter[k]) + "," +
+                  std::to_string(scored_fully[k] ? result.hypothesis_fit[k] : -1.0) + ";";
+        std::fprintf(f, "%d|%s\n", int(best_k), line.c_str());
+        std::fclose(f);
+      }
+    }
     // The answer's fit per point at the scale it was scored at (the share of the new scan that fits),
     // as fusion reports it: comparable across pairs, unlike an area-weighted selection score.
     result.verification_quality = sums[best_k].scores(c_score).per_point;

@@ -48,6 +48,10 @@ struct SlideRegistrationConfig {
   /// Each hypothesis is polished by this many point-to-plane steps (polish_alignment) before it is
   /// scored; the answer stays the hypothesis's own transform (Algorithm 5's). 0 = scored as it is.
   int polish_iterations = 8;
+  /// After half the polish steps, a hypothesis whose fit to the polish's planes (polish_alignment's
+  /// `fit`, at the polish's scale) lies more than this below the best hypothesis's is polished no
+  /// further and not scored: it is not a candidate. <= 0: every hypothesis is polished and scored.
+  double polish_prune = 0.4;
   /// Algorithm 5 with the base's axis points moved, per theta group, by the lateral offset the two
   /// groups' hull profiles show (profile_offset): the detected axes need not pass through the same
   /// point of the section. Off (default) = the thesis's reference points: measured, it moves wrong

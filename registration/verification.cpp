@@ -156,8 +156,11 @@ PlaneFitScores plane_fit_scores(const SurfacePlanes& base, const std::vector<Eig
 }
 
 Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
-                                   const Eigen::Isometry3d& T0, double c, int iterations) {
+                                   const Eigen::Isometry3d& T0, double c, int iterations, double* fit,
+                                   bool* converged) {
   Eigen::Isometry3d T = T0;
+  if (fit) *fit = 0.0;
+  if (converged) *converged = false;
   if (base.cloud().empty()) return T;
   // Each sample point's neighbour of the previous step: a step moves the points little, so the search
   // starts from its distance (the same neighbours, found sooner).
@@ -166,6 +169,7 @@ Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<
     Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
     std::size_t used = 0;
+    double cost = 0.0;  // of the fit: the misses' below
     for (std::size_t m = 0; m < sample.size(); ++m) {
       const Eigen::Vector3d q = T * sample[m].cast<double>();
       const auto nb = base.index().nearest_within(q, 3.0 * c, last[m]);
@@ -174,6 +178,7 @@ Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<
       const SurfacePlanes::Plane plane = base.plane(nb->index);
       if (!plane.valid) continue;
       const double r = plane.normal.dot(q - plane.mean);
+      cost += std::min(r * r, c * c);
       const double w = 1.0 / (1.0 + (r * r) / (c * c));
       // Left perturbation q -> q + w x q + t: dr = n . t + (q x n) . w.
       Eigen::Matrix<double, 6, 1> J;
@@ -182,6 +187,8 @@ Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<
       g += w * J * r;
       ++used;
     }
+    if (fit && !sample.empty())
+      *fit = 1.0 - (cost + double(sample.size() - used) * c * c) / (c * c * double(sample.size()));
     if (used < 6) break;
     // Levenberg damping relative to the problem's scale: a free direction gets no step.
     const double lambda = 1e-3 * H.trace() / 6.0;
@@ -192,7 +199,10 @@ Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<
     if (angle > 0) D.linear() = Eigen::AngleAxisd(angle, dx.head<3>() / angle).toRotationMatrix();
     D.translation() = dx.tail<3>();
     T = D * T;
-    if (dx.tail<3>().norm() < 1e-4 && angle < 1e-5) break;
+    if (dx.tail<3>().norm() < 1e-4 && angle < 1e-5) {
+      if (converged) *converged = true;
+      break;
+    }
   }
   return T;
 }

@@ -116,8 +116,12 @@ PlaneFitSums plane_fit_sums(const SurfacePlanes& base, const std::vector<Eigen::
 /// featureless tube) stays put.
 /// A hypothesis half a box spacing off its alignment is scored after this as the refinement would
 /// score it, at a fraction of a refinement's cost (about `iterations` verifications).
+/// With `fit`: the sample's fit to those cached planes at the start of the last step taken (1 - the
+/// mean of min(r^2, c^2) / c^2, a point without a plane within 3c costing 1), a by-product of the step.
+/// With `converged`: whether the steps ended on the convergence test rather than the count.
 Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample,
-                                   const Eigen::Isometry3d& T, double c, int iterations);
+                                   const Eigen::Isometry3d& T, double c, int iterations, double* fit = nullptr,
+                                   bool* converged = nullptr);
 
 /// Whether T turns the scanner round about gravity by more than 90 degrees (a horizontal direction and
 /// its image, both projected onto the horizontal plane, point apart). Hypotheses that verify alike are
