@@ -203,7 +203,11 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
       const SlideImage& im = set.images[i];
       if (!im.valid) return;
       p[i].resize(static_cast<std::size_t>(n_levels));
-      for (int l = 0; l < n_levels; ++l) p[i][static_cast<std::size_t>(l)] = hull_profile(im.at_level(l), rot, rad);
+      // Below its own level an image is compared at its own level (at_level): the same profile.
+      for (int l = 0; l < n_levels; ++l)
+        p[i][static_cast<std::size_t>(l)] = l > 0 && &im.at_level(l) == &im.at_level(l - 1)
+                                                ? p[i][static_cast<std::size_t>(l - 1)]
+                                                : hull_profile(im.at_level(l), rot, rad);
     });
     return p;
   };

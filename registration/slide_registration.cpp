@@ -9,9 +9,6 @@
 #include <cmath>
 #include <limits>
 #include <optional>
-#include <cstdio>
-#include <cstdlib>
-#include <string>
 
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
@@ -309,16 +306,6 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
       fits_in_order.push_back(scored_fully[k] ? result.hypothesis_fit[k] : -std::numeric_limits<double>::infinity());
     const std::size_t best_k = order[choose_clearly_better(fits_in_order)];
     result.hypothesis_chosen = static_cast<int>(best_k);
-    if (const char* dbg = std::getenv("SLIDEMAP_DEBUG_PRUNE")) {  // TEMPORARY: margin statistics
-      if (FILE* f = std::fopen(dbg, "a")) {
-        std::string line;
-        for (std::size_t k = 0; k < n_hyp; ++k)
-          line += std::to_string(half_fit[k]) + "," + std::to_string(quarter[k]) + "," +
-                  std::to_string(scored_fully[k] ? result.hypothesis_fit[k] : -1.0) + ";";
-        std::fprintf(f, "%d|%s\n", int(best_k), line.c_str());
-        std::fclose(f);
-      }
-    }
     // The answer's fit per point at the scale it was scored at (the share of the new scan that fits),
     // as fusion reports it: comparable across pairs, unlike an area-weighted selection score.
     result.verification_quality = sums[best_k].scores(c_score).per_point;

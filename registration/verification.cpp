@@ -4,6 +4,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 #include "geometry/error.hpp"
@@ -69,53 +70,67 @@ SurfacePlanes::Plane SurfacePlanes::plane(std::size_t i) const {
 }
 
 namespace {
+/// Points per task of the per-point loops below: each point's terms are computed side by side and
+/// then summed in the sample's order, so the sums are the same on any number of threads.
+constexpr std::size_t kPointGrain = 128;
+
 /// The sums of plane_fit_quality under `options` and, with `plain`, of the default options' score:
 /// each accumulator sees the additions a call of its own would make, in the same order.
 PlaneFitSums fit_sums(const SurfacePlanes& base, const std::vector<Eigen::Vector3f>& sample, const Eigen::Isometry3d& T,
                       double c, const PlaneFitOptions& options, bool plain) {
   PlaneFitSums sums;
   if (sample.empty() || base.cloud().empty()) return sums;
+  // Per point: its weight, its cost and its plain cost.
+  struct Terms {
+    double w, r2, plain_r2;
+  };
+  std::vector<Terms> terms(sample.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, sample.size(), kPointGrain), [&](const auto& range) {
+    for (std::size_t m = range.begin(); m != range.end(); ++m) {
+      const Eigen::Vector3f& pf = sample[m];
+      double w = 1.0;
+      switch (options.weighting) {
+        case FitWeighting::Points: break;
+        case FitWeighting::Area: w = double(pf.squaredNorm()); break;  // the new sensor is the frame origin
+      }
+      const Eigen::Vector3d p = T * pf.cast<double>();
+      if (options.cached_planes) {
+        const Neighbor nb = base.index().nearest(p);
+        const SurfacePlanes::Plane plane = base.plane(nb.index);
+        bool hit = plane.valid && nb.squared_distance_m2 <= 9.0 * c * c;
+        if (!hit && options.sparse_base_hits && plane.valid)
+          hit = nb.squared_distance_m2 <= plane.reach2 / (double(kPlaneNeighbours) / M_PI);
+        const double r = hit ? plane.normal.dot(p - plane.mean) : c;
+        terms[m] = {w, std::min(r * r, c * c), 0.0};
+        continue;
+      }
+      // The score's planes are the query's own (its 10 nearest base points): the nearest base point's
+      // cached plane is as good for the polish's steps but, a spacing away on a sparse base, scores
+      // lower and separates hypotheses less (simulated hall: fits 0.04 lower, pair 16 -> 17 reversed).
+      const auto nn = base.index().knn(p, kPlaneNeighbours);
+      double r2 = c * c, plain_r2 = c * c;
+      const bool near_hit = nn.size() >= 5 && nn.front().squared_distance_m2 <= 9.0 * c * c;
+      bool hit = near_hit;
+      if (!hit && options.sparse_base_hits && nn.size() >= 5) {
+        // The base's local spacing: k points spread evenly over the disc of the k-th neighbour's radius.
+        const double spacing2 = nn.back().squared_distance_m2 / (double(nn.size()) / M_PI);
+        hit = nn.front().squared_distance_m2 <= spacing2;
+      }
+      if (hit || (plain && near_hit)) {
+        const SurfacePlanes::Plane plane = local_plane(base.cloud(), nn);
+        const double r = plane.normal.dot(p - plane.mean);
+        const double fitted = std::min(r * r, c * c);
+        if (hit) r2 = fitted;
+        if (near_hit) plain_r2 = fitted;
+      }
+      terms[m] = {w, r2, plain_r2};
+    }
+  });
   double cost = 0.0, weight_sum = 0.0, plain_cost = 0.0;
-  for (const auto& pf : sample) {
-    double w = 1.0;
-    switch (options.weighting) {
-      case FitWeighting::Points: break;
-      case FitWeighting::Area: w = double(pf.squaredNorm()); break;  // the new sensor is the frame origin
-    }
-    const Eigen::Vector3d p = T * pf.cast<double>();
-    if (options.cached_planes) {
-      const Neighbor nb = base.index().nearest(p);
-      const SurfacePlanes::Plane plane = base.plane(nb.index);
-      bool hit = plane.valid && nb.squared_distance_m2 <= 9.0 * c * c;
-      if (!hit && options.sparse_base_hits && plane.valid)
-        hit = nb.squared_distance_m2 <= plane.reach2 / (double(kPlaneNeighbours) / M_PI);
-      const double r = hit ? plane.normal.dot(p - plane.mean) : c;
-      cost += w * std::min(r * r, c * c);
-      weight_sum += w;
-      continue;
-    }
-    // The score's planes are the query's own (its 10 nearest base points): the nearest base point's
-    // cached plane is as good for the polish's steps but, a spacing away on a sparse base, scores
-    // lower and separates hypotheses less (simulated hall: fits 0.04 lower, pair 16 -> 17 reversed).
-    const auto nn = base.index().knn(p, kPlaneNeighbours);
-    double r2 = c * c, plain_r2 = c * c;
-    const bool near_hit = nn.size() >= 5 && nn.front().squared_distance_m2 <= 9.0 * c * c;
-    bool hit = near_hit;
-    if (!hit && options.sparse_base_hits && nn.size() >= 5) {
-      // The base's local spacing: k points spread evenly over the disc of the k-th neighbour's radius.
-      const double spacing2 = nn.back().squared_distance_m2 / (double(nn.size()) / M_PI);
-      hit = nn.front().squared_distance_m2 <= spacing2;
-    }
-    if (hit || (plain && near_hit)) {
-      const SurfacePlanes::Plane plane = local_plane(base.cloud(), nn);
-      const double r = plane.normal.dot(p - plane.mean);
-      const double fitted = std::min(r * r, c * c);
-      if (hit) r2 = fitted;
-      if (near_hit) plain_r2 = fitted;
-    }
-    cost += w * r2;
-    weight_sum += w;
-    plain_cost += plain_r2;
+  for (const Terms& t : terms) {
+    cost += t.w * t.r2;
+    weight_sum += t.w;
+    plain_cost += t.plain_r2;
   }
   sums.cost = cost;
   sums.weight = weight_sum;
@@ -165,26 +180,40 @@ Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<
   // Each sample point's neighbour of the previous step: a step moves the points little, so the search
   // starts from its distance (the same neighbours, found sooner).
   std::vector<std::size_t> last(sample.size(), base.cloud().size());
+  // Per point and step: its Jacobian row, residual and weight (w = 0: no plane within 3c).
+  struct Term {
+    Eigen::Matrix<double, 6, 1> J;
+    double r, w;
+    bool used;
+  };
+  std::vector<Term> terms(sample.size());
   for (int it = 0; it < iterations; ++it) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, sample.size(), kPointGrain), [&](const auto& range) {
+      for (std::size_t m = range.begin(); m != range.end(); ++m) {
+        Term& t = terms[m];
+        t.used = false;
+        const Eigen::Vector3d q = T * sample[m].cast<double>();
+        const auto nb = base.index().nearest_within(q, 3.0 * c, last[m]);
+        if (!nb) continue;
+        last[m] = nb->index;
+        const SurfacePlanes::Plane plane = base.plane(nb->index);
+        if (!plane.valid) continue;
+        t.r = plane.normal.dot(q - plane.mean);
+        t.w = 1.0 / (1.0 + (t.r * t.r) / (c * c));
+        // Left perturbation q -> q + w x q + t: dr = n . t + (q x n) . w.
+        t.J << q.cross(plane.normal), plane.normal;
+        t.used = true;
+      }
+    });
     Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
     std::size_t used = 0;
     double cost = 0.0;  // of the fit: the misses' below
-    for (std::size_t m = 0; m < sample.size(); ++m) {
-      const Eigen::Vector3d q = T * sample[m].cast<double>();
-      const auto nb = base.index().nearest_within(q, 3.0 * c, last[m]);
-      if (!nb) continue;
-      last[m] = nb->index;
-      const SurfacePlanes::Plane plane = base.plane(nb->index);
-      if (!plane.valid) continue;
-      const double r = plane.normal.dot(q - plane.mean);
-      cost += std::min(r * r, c * c);
-      const double w = 1.0 / (1.0 + (r * r) / (c * c));
-      // Left perturbation q -> q + w x q + t: dr = n . t + (q x n) . w.
-      Eigen::Matrix<double, 6, 1> J;
-      J << q.cross(plane.normal), plane.normal;
-      H += w * J * J.transpose();
-      g += w * J * r;
+    for (const Term& t : terms) {
+      if (!t.used) continue;
+      cost += std::min(t.r * t.r, c * c);
+      H += t.w * t.J * t.J.transpose();
+      g += t.w * t.J * t.r;
       ++used;
     }
     if (fit && !sample.empty())
