@@ -421,6 +421,7 @@ TEST(SlideRegistration, HypothesesThatTurnGravityOverAreDropped) {
 
 #include "registration/verification.hpp"
 #include <Eigen/Eigenvalues>
+#include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 
 namespace {
@@ -629,6 +630,58 @@ TEST(Verification, PolishConvergesOnIndependentSamplesAndLeavesFreeDirectionsAlo
   EXPECT_LT(std::abs(Tt.translation().y()), 0.005);
 }
 
+TEST(Verification, PolishInTwoHalvesIsThePolishInOneAndReportsItsFit) {
+  // Slide verification polishes in two halves (polish_prune): steps taken in two runs must be the steps
+  // of one run, unless the first run converged (two steps and six here: this start needs more than two). The reported fit is 1 - the mean capped
+  // squared residual: high at the truth, lower 30 cm off it, within [0, 1].
+  const PointCloud base = room(5, 60000);
+  const SurfacePlanes index(base);
+  const Eigen::Isometry3d T_true = make_isometry(0.05, -0.02, 0.3, {0.4, -0.2, 0.1});
+  std::vector<Eigen::Vector3f> sample;
+  for (const auto& p : transformed(room(6, 4000), T_true.inverse()).points) sample.push_back(p);
+  const Eigen::Isometry3d T0 = make_isometry(0.015, -0.01, 0.02, {0.03, -0.02, 0.015}) * T_true;
+  double fit_half = -1.0;
+  bool converged = true;
+  const Eigen::Isometry3d half = polish_alignment(index, sample, T0, 0.05, 2, &fit_half, &converged);
+  ASSERT_FALSE(converged);
+  const Eigen::Isometry3d two = polish_alignment(index, sample, half, 0.05, 6);
+  const Eigen::Isometry3d one = polish_alignment(index, sample, T0, 0.05, 8);
+  EXPECT_TRUE(two.matrix() == one.matrix()) << (two.matrix() - one.matrix()).norm();
+  double fit_true = -1.0, fit_off = -1.0;
+  polish_alignment(index, sample, T_true, 0.05, 1, &fit_true);
+  Eigen::Isometry3d off = T_true;
+  off.translation() += Eigen::Vector3d(0.3, 0.0, 0.0);
+  polish_alignment(index, sample, off, 0.05, 1, &fit_off);
+  EXPECT_GT(fit_true, 0.9);
+  EXPECT_LT(fit_off, fit_true - 0.3);
+  EXPECT_GE(fit_off, 0.0);
+  EXPECT_GT(fit_half, fit_off);
+  EXPECT_LE(fit_half, 1.0);
+}
+
+TEST(Verification, ScoresAndPolishAreTheSameOnAnyNumberOfThreads) {
+  // The per-point terms are computed side by side and summed in the sample's order: one thread and
+  // two give the same bits.
+  const PointCloud base = room(5, 60000);
+  const SurfacePlanes index(base);
+  const Eigen::Isometry3d T_true = make_isometry(0.05, -0.02, 0.3, {0.4, -0.2, 0.1});
+  std::vector<Eigen::Vector3f> sample;
+  for (const auto& p : transformed(room(6, 4000), T_true.inverse()).points) sample.push_back(p);
+  const Eigen::Isometry3d T0 = make_isometry(0.015, -0.01, 0.02, {0.03, -0.02, 0.015}) * T_true;
+  const PlaneFitOptions area{FitWeighting::Area, true};
+  auto run_with = [&](int threads) {
+    tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
+    const PlaneFitSums s = plane_fit_sums(index, sample, T0, 0.02, area);
+    return std::make_tuple(s.cost, s.weight, s.plain_cost, polish_alignment(index, sample, T0, 0.05, 8).matrix().eval());
+  };
+  const auto a = run_with(1), b = run_with(2);
+  EXPECT_EQ(std::get<0>(a), std::get<0>(b));
+  EXPECT_EQ(std::get<1>(a), std::get<1>(b));
+  EXPECT_EQ(std::get<2>(a), std::get<2>(b));
+  EXPECT_TRUE(std::get<3>(a) == std::get<3>(b));
+  EXPECT_GT(std::get<0>(a), 0.0);
+}
+
 // --- NDT and Fusion -----------------------------------------------------------------------------
 
 #include "registration/fusion.hpp"
@@ -831,6 +884,40 @@ TEST(SimulatedTunnel, SlideVerificationDoesNotTakeTheReversedScan) {
   const SimulatedRun sim = simulate_run("tunnel", "--scans 3 --forward --seed 1");
   ASSERT_EQ(sim.T_world.size(), 3u);
   EXPECT_LT(register_simulated(sim, 1, PairMethod::Slide).error_m, 0.30);
+}
+
+TEST(SimulatedTunnel, SlidePolishDropsOnlyHypothesesThatCouldNotWin) {
+  // Seed 1's pairs with the default polish_prune and without it: the same answer (under 30 cm of the
+  // truth where the unpruned one is), and every hypothesis the pruning dropped either was not scored
+  // in full without it either or fitted clearly worse than the answer there.
+  const SimulatedRun sim = simulate_run("tunnel", "--scans 4 --forward --seed 1");
+  ASSERT_EQ(sim.T_world.size(), 4u);
+  std::size_t dropped = 0;
+  for (std::size_t k = 0; k + 1 < sim.T_world.size(); ++k) {
+    const auto [base, nw, truth] = sim.pair(k);
+    PairConfig pruned, all;
+    ASSERT_GT(pruned.fusion.slide.polish_prune, 0.0);
+    all.fusion.slide.polish_prune = 0.0;
+    const PairResult a = register_pair(base, nw, PairMethod::Slide, all);
+    const PairResult b = register_pair(base, nw, PairMethod::Slide, pruned, std::nullopt, &a.base_axis, &a.new_axis);
+    ASSERT_TRUE(a.slide && b.slide);
+    EXPECT_TRUE(a.T_base_new.matrix() == b.T_base_new.matrix()) << k;
+    if (mean_point_error(nw, a.T_base_new, truth) < 0.30) {
+      EXPECT_LT(mean_point_error(nw, b.T_base_new, truth), 0.30) << k;
+    }
+    const SlideRegistrationResult &sa = *a.slide, &sb = *b.slide;
+    ASSERT_EQ(sa.hypothesis_fit.size(), sb.hypothesis_fit.size());
+    const double chosen = sa.hypothesis_fit[static_cast<std::size_t>(sa.hypothesis_chosen)];
+    const std::size_t whole = *std::max_element(sa.hypothesis_fit_points.begin(), sa.hypothesis_fit_points.end());
+    for (std::size_t h = 0; h < sa.hypothesis_fit.size(); ++h) {
+      if (sb.hypothesis_fit_points[h] > 0) continue;  // not dropped
+      ++dropped;
+      if (sa.hypothesis_fit_points[h] == whole) {  // scored on the whole sample without the pruning
+        EXPECT_LT(sa.hypothesis_fit[h], chosen - kClearlyBetterFit) << k << " hypothesis " << h;
+      }
+    }
+  }
+  EXPECT_GE(dropped, 1u);
 }
 
 TEST(SimulatedTunnel, FusionRefinesTheOtherSeedsOnlyWhenInDoubtIfAsked) {
