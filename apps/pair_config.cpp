@@ -133,6 +133,7 @@ const std::map<std::string, Entry>& entries() {
       SM_ENUM("slide.verification.weighting", fusion.slide.verification.weighting, kFitWeighting),
       SM_BOOL("slide.verification.sparse_base_hits", fusion.slide.verification.sparse_base_hits),
       SM_INT("slide.polish_iterations", fusion.slide.polish_iterations, 0, 100),
+      SM_NUM("slide.polish_prune", fusion.slide.polish_prune),
       SM_BOOL("slide.robust_extraction", fusion.slide.robust_extraction),
       SM_BOOL("fusion.weak_axis_fallback", weak_axis_fallback),
       SM_NUM("fusion.min_fit", min_fit),
