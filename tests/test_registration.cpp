@@ -603,20 +603,29 @@ TEST(Verification, TurnsAroundIsAYawOfMoreThanAQuarterTurnAboutGravity) {
   }
 }
 
+/// Two independent samples of the same room: the base, and a new sample moved by T_true^-1; T0 starts
+/// 4 cm and 1.5 degrees off T_true.
+struct RoomPolishCase {
+  PointCloud base = room(5, 60000);
+  SurfacePlanes index{base};
+  Eigen::Isometry3d T_true = make_isometry(0.05, -0.02, 0.3, {0.4, -0.2, 0.1});
+  std::vector<Eigen::Vector3f> sample = [this] {
+    std::vector<Eigen::Vector3f> out;
+    for (const auto& p : transformed(room(6, 4000), T_true.inverse()).points) out.push_back(p);
+    return out;
+  }();
+  Eigen::Isometry3d T0 = make_isometry(0.015, -0.01, 0.02, {0.03, -0.02, 0.015}) * T_true;
+};
+
 TEST(Verification, PolishConvergesOnIndependentSamplesAndLeavesFreeDirectionsAlone) {
   // Two independent samples of the same room: the new one moved by T_true^-1, the polish started 4 cm
   // and 1.5 degrees off T_true must land within 5 mm and 0.2 degrees of it.
-  const PointCloud base = room(5, 60000);
-  const SurfacePlanes index(base);
-  const Eigen::Isometry3d T_true = make_isometry(0.05, -0.02, 0.3, {0.4, -0.2, 0.1});
-  std::vector<Eigen::Vector3f> sample;
-  for (const auto& p : transformed(room(6, 4000), T_true.inverse()).points) sample.push_back(p);
-  const Eigen::Isometry3d T0 = make_isometry(0.015, -0.01, 0.02, {0.03, -0.02, 0.015}) * T_true;
-  const Eigen::Isometry3d T = polish_alignment(index, sample, T0, 0.05, 8);
-  const PoseError e = pose_error(T, T_true);
+  const RoomPolishCase rc;
+  const Eigen::Isometry3d T = polish_alignment(rc.index, rc.sample, rc.T0, 0.05, 8);
+  const PoseError e = pose_error(T, rc.T_true);
   EXPECT_LT(e.translation_m, 0.005);
   EXPECT_LT(e.rotation_rad, 0.2 * M_PI / 180);
-  EXPECT_GT(pose_error(T0, T_true).translation_m, 0.03);
+  EXPECT_GT(pose_error(rc.T0, rc.T_true).translation_m, 0.03);
   // A featureless tube along x: a 30 cm offset along the axis is invisible to the planes. The damped
   // steps must leave it (no drift beyond 2 cm), while a 3 cm lateral offset is corrected.
   const PointCloud t = tube(false);
@@ -631,27 +640,24 @@ TEST(Verification, PolishConvergesOnIndependentSamplesAndLeavesFreeDirectionsAlo
 }
 
 TEST(Verification, PolishInTwoHalvesIsThePolishInOneAndReportsItsFit) {
-  // Slide verification polishes in two halves (polish_prune): steps taken in two runs must be the steps
-  // of one run, unless the first run converged (two steps and six here: this start needs more than two). The reported fit is 1 - the mean capped
-  // squared residual: high at the truth, lower 30 cm off it, within [0, 1].
-  const PointCloud base = room(5, 60000);
-  const SurfacePlanes index(base);
-  const Eigen::Isometry3d T_true = make_isometry(0.05, -0.02, 0.3, {0.4, -0.2, 0.1});
-  std::vector<Eigen::Vector3f> sample;
-  for (const auto& p : transformed(room(6, 4000), T_true.inverse()).points) sample.push_back(p);
-  const Eigen::Isometry3d T0 = make_isometry(0.015, -0.01, 0.02, {0.03, -0.02, 0.015}) * T_true;
+  // Slide verification polishes in two halves (polish_prune): steps taken in two runs must be the
+  // steps of one run, unless the first run converged (two steps and six here: this start needs more
+  // than two). The reported fit is 1 - the mean capped squared residual: high at the truth, lower
+  // 30 cm off it, within [0, 1].
+  const RoomPolishCase rc;
   double fit_half = -1.0;
   bool converged = true;
-  const Eigen::Isometry3d half = polish_alignment(index, sample, T0, 0.05, 2, &fit_half, &converged);
+  const Eigen::Isometry3d half =
+      polish_alignment(rc.index, rc.sample, rc.T0, 0.05, 2, &fit_half, &converged);
   ASSERT_FALSE(converged);
-  const Eigen::Isometry3d two = polish_alignment(index, sample, half, 0.05, 6);
-  const Eigen::Isometry3d one = polish_alignment(index, sample, T0, 0.05, 8);
+  const Eigen::Isometry3d two = polish_alignment(rc.index, rc.sample, half, 0.05, 6);
+  const Eigen::Isometry3d one = polish_alignment(rc.index, rc.sample, rc.T0, 0.05, 8);
   EXPECT_TRUE(two.matrix() == one.matrix()) << (two.matrix() - one.matrix()).norm();
   double fit_true = -1.0, fit_off = -1.0;
-  polish_alignment(index, sample, T_true, 0.05, 1, &fit_true);
-  Eigen::Isometry3d off = T_true;
+  polish_alignment(rc.index, rc.sample, rc.T_true, 0.05, 1, &fit_true);
+  Eigen::Isometry3d off = rc.T_true;
   off.translation() += Eigen::Vector3d(0.3, 0.0, 0.0);
-  polish_alignment(index, sample, off, 0.05, 1, &fit_off);
+  polish_alignment(rc.index, rc.sample, off, 0.05, 1, &fit_off);
   EXPECT_GT(fit_true, 0.9);
   EXPECT_LT(fit_off, fit_true - 0.3);
   EXPECT_GE(fit_off, 0.0);
@@ -662,17 +668,13 @@ TEST(Verification, PolishInTwoHalvesIsThePolishInOneAndReportsItsFit) {
 TEST(Verification, ScoresAndPolishAreTheSameOnAnyNumberOfThreads) {
   // The per-point terms are computed side by side and summed in the sample's order: one thread and
   // two give the same bits.
-  const PointCloud base = room(5, 60000);
-  const SurfacePlanes index(base);
-  const Eigen::Isometry3d T_true = make_isometry(0.05, -0.02, 0.3, {0.4, -0.2, 0.1});
-  std::vector<Eigen::Vector3f> sample;
-  for (const auto& p : transformed(room(6, 4000), T_true.inverse()).points) sample.push_back(p);
-  const Eigen::Isometry3d T0 = make_isometry(0.015, -0.01, 0.02, {0.03, -0.02, 0.015}) * T_true;
+  const RoomPolishCase rc;
   const PlaneFitOptions area{FitWeighting::Area, true};
   auto run_with = [&](int threads) {
     tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
-    const PlaneFitSums s = plane_fit_sums(index, sample, T0, 0.02, area);
-    return std::make_tuple(s.cost, s.weight, s.plain_cost, polish_alignment(index, sample, T0, 0.05, 8).matrix().eval());
+    const PlaneFitSums s = plane_fit_sums(rc.index, rc.sample, rc.T0, 0.02, area);
+    const Eigen::Matrix4d T = polish_alignment(rc.index, rc.sample, rc.T0, 0.05, 8).matrix();
+    return std::make_tuple(s.cost, s.weight, s.plain_cost, T);
   };
   const auto a = run_with(1), b = run_with(2);
   EXPECT_EQ(std::get<0>(a), std::get<0>(b));
