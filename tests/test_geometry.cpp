@@ -117,6 +117,35 @@ TEST(Transform, PoseErrorOfKnownDifference) {
 
 class VoxelGridModes : public ::testing::TestWithParam<VoxelMode> {};
 
+TEST(VoxelGrid, WideCloudGroupsExactlyWithWideKeys) {
+  // Clusters 3 km apart at 1 cm voxels: more cells than 32-bit keys hold (the 64-bit path, four radix
+  // passes). Oracle: the voxels grouped by a map, and each output point the centroid of its voxel.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(0.0f, 0.3f);
+  PointCloud c;
+  for (int k = 0; k < 3; ++k)
+    for (int i = 0; i < 4000; ++i) c.points.emplace_back(1500.0f * k + u(rng), -700.0f * k + u(rng), 90.0f * k + u(rng));
+  const double size = 0.01;
+  std::map<std::tuple<long, long, long>, Eigen::Vector3d> sum;
+  std::map<std::tuple<long, long, long>, int> count;
+  for (const auto& pf : c.points) {
+    const Eigen::Vector3d p = pf.cast<double>();
+    const std::tuple<long, long, long> key{long(std::floor(p.x() / size)), long(std::floor(p.y() / size)),
+                                           long(std::floor(p.z() / size))};
+    sum.emplace(key, Eigen::Vector3d::Zero()).first->second += p;
+    ++count[key];
+  }
+  const PointCloud out = voxel_downsample(c, {size, VoxelMode::Centroid});
+  ASSERT_EQ(out.size(), count.size());
+  // Sorted by key, as the oracle's map is: the i-th output is the i-th voxel's centroid.
+  std::size_t j = 0;
+  for (const auto& [key, n] : count) {
+    const Eigen::Vector3d mean = sum[key] / double(n);
+    ASSERT_LT((out.points[j].cast<double>() - mean).norm(), 1e-3) << j;
+    ++j;
+  }
+}
+
 TEST_P(VoxelGridModes, MatchesBruteForceGrouping) {
   const PointCloud c = random_cloud(20000, 7, 1.0, true);
   const double size = 0.05;
