@@ -44,19 +44,16 @@ PointCloud downsample_keyed(const PointCloud& cloud, const VoxelGridConfig& conf
     max_key = std::max(max_key, keyed[i].first);
   }
   {
-    // As few passes as digits of at most 16 bits allow (a 20 m scan's 29-bit keys: 2 of 15 bits).
-    int key_bits = 0;
-    while (key_bits < int(8 * sizeof(Key)) && (max_key >> key_bits) != 0) ++key_bits;
-    const int passes = (key_bits + 15) / 16, bits = passes > 0 ? (key_bits + passes - 1) / passes : 1;
-    const Key mask = static_cast<Key>((std::uint64_t{1} << bits) - 1);
+    constexpr int kBits = 11;
+    constexpr std::size_t kBuckets = std::size_t(1) << kBits;
     Keyed* tmp = tmp_buf.get();
-    std::vector<std::uint32_t> count(std::size_t{1} << bits);
-    for (int pass = 0, shift = 0; pass < passes; ++pass, shift += bits) {
+    std::vector<std::size_t> count(kBuckets);
+    for (int shift = 0; shift < int(8 * sizeof(Key)) && (max_key >> shift) != 0; shift += kBits) {
       std::fill(count.begin(), count.end(), 0);
-      for (std::size_t i = 0; i < n_points; ++i) ++count[(keyed[i].first >> shift) & mask];
-      std::uint32_t sum = 0;
+      for (std::size_t i = 0; i < n_points; ++i) ++count[(keyed[i].first >> shift) & (kBuckets - 1)];
+      std::size_t sum = 0;
       for (auto& c : count) sum += std::exchange(c, sum);
-      for (std::size_t i = 0; i < n_points; ++i) tmp[count[(keyed[i].first >> shift) & mask]++] = keyed[i];
+      for (std::size_t i = 0; i < n_points; ++i) tmp[count[(keyed[i].first >> shift) & (kBuckets - 1)]++] = keyed[i];
       std::swap(keyed, tmp);
     }
   }

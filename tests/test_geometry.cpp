@@ -118,7 +118,7 @@ TEST(Transform, PoseErrorOfKnownDifference) {
 class VoxelGridModes : public ::testing::TestWithParam<VoxelMode> {};
 
 TEST(VoxelGrid, WideCloudGroupsExactlyWithWideKeys) {
-  // Clusters 3 km apart at 1 cm voxels: more cells than 32-bit keys hold (the 64-bit path, four radix
+  // Clusters 3 km apart at 1 cm voxels: more cells than 32-bit keys hold (the 64-bit path, five radix
   // passes). Oracle: the voxels grouped by a map, and each output point the centroid of its voxel.
   std::mt19937 rng(11);
   std::uniform_real_distribution<float> u(0.0f, 0.3f);
