@@ -151,7 +151,10 @@ SceneScale estimate_scene_scale(const PointCloud& cloud, bool measure_spacing) {
     radii.push_back(median(std::move(r)));
   }
   s.radius_m = radii.empty() ? std::sqrt(std::max(s.eigenvalues(1), 1e-12)) : median(radii);
-  if (!(s.radius_m > 0)) s.radius_m = std::max(measure_spacing ? s.spacing_m : spacing(), 1e-3);
+  if (!(s.radius_m > 0)) {
+    if (!measure_spacing) s.spacing_m = spacing();
+    s.radius_m = std::max(s.spacing_m, 1e-3);
+  }
   return s;
 }
 

@@ -19,7 +19,7 @@ struct SceneScale {
 };
 
 /// Needs at least 10 points (callers check). Deterministic. Without `measure_spacing`, spacing_m is
-/// left 0 (the nearest-neighbour search is a third of the estimate's time) unless the radius falls
+/// left 0 (the nearest-neighbour search is about half of the estimate's time) unless the radius falls
 /// back on it; every other field is the same.
 SceneScale estimate_scene_scale(const PointCloud& cloud, bool measure_spacing = true);
 

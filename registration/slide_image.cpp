@@ -27,10 +27,10 @@ void validate(const SlideImageConfig& c) {
   if (c.side_branch_weight < 0 || c.side_branch_weight > 1) fail("side_branch_weight must be in [0, 1]");
 }
 
-/// 1D Gaussian weights for a continuous coordinate x (in bins), centred kernel truncated at 3 sigma.
-/// Fills `first` (bin index of weights[0]) and `weights` (normalised to sum 1 over the full kernel).
 constexpr double kNarrowerThanABin = 0.35;  ///< a kernel sigma (in bins) below this is a plain histogram bin
 
+/// 1D Gaussian weights for a continuous coordinate x (in bins), centred kernel truncated at 3 sigma.
+/// Fills `first` (bin index of weights[0]) and `weights` (normalised to sum 1 over the full kernel).
 void gaussian_1d(double x, double sigma_bins, int& first, std::vector<double>& weights) {
   weights.clear();
   if (sigma_bins < kNarrowerThanABin) {  // narrower than a bin: plain histogram
@@ -273,7 +273,8 @@ SlideImageSet make_slide_images(const PointCloud& cloud, const AxisResult& axis_
   std::vector<BlurKernels> level_kernels;
   if (config.blur == SlideImageConfig::Blur::Matched && config.blur_per_range > 0)
     for (int l = 0; l < n_blur_levels; ++l)
-      level_kernels.push_back(blur_kernels(config.blur_min_m * std::pow(2.0, l), config.rot_bins, config.rad_bins, dr, dtheta));
+      level_kernels.push_back(
+          blur_kernels(config.blur_min_m * std::pow(2.0, l), config.rot_bins, config.rad_bins, dr, dtheta));
   const BoxSearch search(cloud.points);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, 1), [&](const auto& range) {
     std::vector<double> wr, wt;
@@ -331,32 +332,26 @@ SlideImageSet make_slide_images(const PointCloud& cloud, const AxisResult& axis_
           sigma_m = std::clamp(config.blur_per_range * (p - config.sensor_origin).norm(), config.blur_min_m,
                                config.blur_max_m);
         const double inten = with_intensity ? cloud.intensity[i] * intensity_scale : 0.0;
+        // Weight ww into bin (tb, rb): rotation bins wrap round, radial bins past either end are lost.
+        auto add = [&, rot = config.rot_bins, rad = config.rad_bins, h = hist.data()](int tb, int rb, double ww) {
+          tb %= rot;
+          if (tb < 0) tb += rot;
+          if (rb < 0 || rb >= rad) return;
+          const std::size_t idx = static_cast<std::size_t>(tb) * rad + static_cast<std::size_t>(rb);
+          h[idx] += ww;
+          if (with_intensity) ihist[idx] += ww * inten, wsum[idx] += ww;
+        };
         if (sigma_m / dr < kNarrowerThanABin && sigma_m / (std::max(r, dr) * dtheta) < kNarrowerThanABin) {
-          // Both kernels a single bin (every blur but PerPoint's): gaussian_1d's weights are 1.
-          int tb = static_cast<int>(std::floor(xt)) % config.rot_bins;
-          if (tb < 0) tb += config.rot_bins;
-          const int rb = static_cast<int>(std::floor(xr));
-          if (rb < 0 || rb >= config.rad_bins) continue;
-          const std::size_t idx = static_cast<std::size_t>(tb) * config.rad_bins + static_cast<std::size_t>(rb);
-          hist[idx] += w;
-          if (with_intensity) ihist[idx] += w * inten, wsum[idx] += w;
+          // Both kernels a single bin (every blur but PerPoint's): gaussian_1d's weights would be 1.
+          add(static_cast<int>(std::floor(xt)), static_cast<int>(std::floor(xr)), w);
           continue;
         }
         int fr = 0, ft = 0;
         gaussian_1d(xr, sigma_m / dr, fr, wr);
         gaussian_1d(xt, sigma_m / (std::max(r, dr) * dtheta), ft, wt);
-        for (std::size_t a = 0; a < wt.size(); ++a) {
-          int tb = (ft + static_cast<int>(a)) % config.rot_bins;
-          if (tb < 0) tb += config.rot_bins;
-          for (std::size_t b = 0; b < wr.size(); ++b) {
-            const int rb = fr + static_cast<int>(b);
-            if (rb < 0 || rb >= config.rad_bins) continue;
-            const std::size_t idx = static_cast<std::size_t>(tb) * config.rad_bins + static_cast<std::size_t>(rb);
-            const double ww = w * wt[a] * wr[b];
-            hist[idx] += ww;
-            if (with_intensity) ihist[idx] += ww * inten, wsum[idx] += ww;
-          }
-        }
+        for (std::size_t a = 0; a < wt.size(); ++a)
+          for (std::size_t b = 0; b < wr.size(); ++b)
+            add(ft + static_cast<int>(a), fr + static_cast<int>(b), w * wt[a] * wr[b]);
       }
       image.point_count = used;
       image.valid = used >= config.min_points_per_image;

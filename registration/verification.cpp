@@ -180,7 +180,7 @@ Eigen::Isometry3d polish_alignment(const SurfacePlanes& base, const std::vector<
   // Each sample point's neighbour of the previous step: a step moves the points little, so the search
   // starts from its distance (the same neighbours, found sooner).
   std::vector<std::size_t> last(sample.size(), base.cloud().size());
-  // Per point and step: its Jacobian row, residual and weight (w = 0: no plane within 3c).
+  // Per point and step: its Jacobian row, residual and weight; `used` false when no plane lies within 3c.
   struct Term {
     Eigen::Matrix<double, 6, 1> J;
     double r, w;

@@ -230,7 +230,8 @@ TEST(NaturalAxis, ProjectIsTheFirstNearestSegmentWhateverTheHint) {
   // A U-turn with a kink and a helix-like end: points near one leg also lie near the other.
   std::vector<Eigen::Vector3d> pts;
   for (int i = 0; i <= 20; ++i) pts.emplace_back(0.5 * i, 0.0, 0.0);
-  for (int i = 1; i <= 12; ++i) pts.emplace_back(10.0 + 2.0 * std::sin(M_PI * i / 12), 2.0 - 2.0 * std::cos(M_PI * i / 12), 0.1 * i);
+  for (int i = 1; i <= 12; ++i)
+    pts.emplace_back(10.0 + 2.0 * std::sin(M_PI * i / 12), 2.0 - 2.0 * std::cos(M_PI * i / 12), 0.1 * i);
   for (int i = 1; i <= 20; ++i) pts.emplace_back(10.0 - 0.5 * i, 4.0 + 0.3 * std::sin(i), 1.2);
   const NaturalAxis axis(pts);
   // The oracle: every segment measured, the first strict minimum kept.
