@@ -209,6 +209,44 @@ void finish_fit(SectionFit& f, const std::vector<Eigen::Vector2d>& pts, double t
 
 }  // namespace
 
+namespace detail {
+/// The points m in [begin, end) of (xs, ys) with |(x - cx, y - cy).norm() - r| <= t, counted as that
+/// expression counts them, without its square root: squared distances are compared with the ring's
+/// bounds narrowed and widened by a margin far above the rounding of either form, and the few blocks
+/// where the two disagree (a point on the boundary) are counted by the expression itself. With
+/// `stop_at`: counting ends early once `count + left <= stop_at` at a block's start (the count can no
+/// longer exceed stop_at), as a caller that only asks "more than stop_at?" needs.
+std::size_t count_ring_inliers(const std::vector<double>& xs, const std::vector<double>& ys, std::size_t begin,
+                               std::size_t end, double cx, double cy, double r, double t,
+                               std::size_t stop_at) {
+  const double margin = 1e-9 * (r + t);
+  auto sq_lo = [](double v) { return v > 0 ? v * v : 0.0; };
+  // Inside the narrowed ring: surely an inlier. Outside the widened ring: surely not.
+  const double in_lo = sq_lo(r - t + margin), in_hi = (r + t - margin) * (r + t - margin);
+  const double out_lo = sq_lo(r - t - margin), out_hi = (r + t + margin) * (r + t + margin);
+  constexpr std::size_t kBlock = 16;
+  std::size_t count = 0;
+  for (std::size_t b = begin; b < end; b += kBlock) {
+    if (stop_at > 0 && count + (end - b) <= stop_at) break;
+    const std::size_t e = std::min(end, b + kBlock);
+    std::size_t in = 0, maybe = 0;
+    for (std::size_t m = b; m < e; ++m) {
+      const double dx = xs[m] - cx, dy = ys[m] - cy, d2 = dx * dx + dy * dy;
+      in += (d2 >= in_lo) & (d2 <= in_hi);
+      maybe += (d2 >= out_lo) & (d2 <= out_hi);
+    }
+    if (in == maybe) {
+      count += in;
+      continue;
+    }
+    for (std::size_t m = b; m < e; ++m)
+      count += std::abs(Eigen::Vector2d(xs[m] - cx, ys[m] - cy).norm() - r) <= t;
+  }
+  return count;
+}
+
+}  // namespace detail
+
 double angular_coverage(const std::vector<Eigen::Vector2d>& pts, const Eigen::Vector2d& centre, int sectors) {
   if (sectors < 1) return 0.0;
   std::vector<char> hit(static_cast<std::size_t>(sectors), 0);
@@ -240,8 +278,11 @@ std::optional<SectionFit> fit_circle_ransac(const std::vector<Eigen::Vector2d>& 
   std::mt19937 rng(seed);
   std::uniform_int_distribution<std::size_t> pick(0, n - 1);
   // Score on an even subsample: the inlier count of a few hundred points ranks hypotheses well enough.
+  // The subsample and the points are laid out as coordinate arrays for count_ring_inliers.
   const std::size_t stride = std::max<std::size_t>(1, n / 600);
-  const std::size_t scored = (n + stride - 1) / stride;
+  std::vector<double> sx, sy, ax(n), ay(n);
+  for (std::size_t m = 0; m < n; ++m) ax[m] = pts[m].x(), ay[m] = pts[m].y();
+  for (std::size_t m = 0; m < n; m += stride) sx.push_back(pts[m].x()), sy.push_back(pts[m].y());
   std::optional<Eigen::Vector3d> best;
   std::size_t best_score = 0;
   // Iterations needed so that a circle with inlier fraction e is drawn from three of its inliers at
@@ -254,19 +295,14 @@ std::optional<SectionFit> fit_circle_ransac(const std::vector<Eigen::Vector2d>& 
     const auto c = circle_from_3(pts[i], pts[j], pts[k]);
     if (!c || (*c)(2) < min_radius || (*c)(2) > max_radius) continue;
     // Scored until it can no longer beat the best (the same choice, sooner).
-    std::size_t score = 0, left = scored;
-    const Eigen::Vector2d centre = c->head<2>();
-    const double radius = (*c)(2);
-    for (std::size_t m = 0; m < n && score + left > best_score; m += stride, --left)
-      if (std::abs((pts[m] - centre).norm() - radius) <= threshold) ++score;
+    const std::size_t score = detail::count_ring_inliers(sx, sy, 0, sx.size(), (*c)(0), (*c)(1), (*c)(2), threshold, best_score);
     if (score > best_score) best_score = score, best = c;
   }
   if (!best) return std::nullopt;
   if (min_fraction > 0.0 && min_fraction < 1.0) {
     // A circle that holds less than min_fraction of the points before its refinement is of no use to
     // the caller either: the refinement (10 passes over every point) is skipped.
-    std::size_t in = 0;
-    for (const auto& p : pts) in += std::abs((p - best->head<2>()).norm() - (*best)(2)) <= threshold;
+    const std::size_t in = detail::count_ring_inliers(ax, ay, 0, n, (*best)(0), (*best)(1), (*best)(2), threshold);
     if (double(in) < min_fraction * double(n)) return std::nullopt;
   }
   // Gauss-Newton on the geometric distance over the current inliers; inliers re-selected each step.

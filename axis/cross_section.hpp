@@ -51,6 +51,15 @@ std::optional<SectionFit> fit_section(const std::vector<Eigen::Vector2d>& pts, d
 /// Share of `sectors` angular sectors about `centre` that contain at least one of `pts`.
 double angular_coverage(const std::vector<Eigen::Vector2d>& pts, const Eigen::Vector2d& centre, int sectors);
 
+namespace detail {
+/// The points m in [begin, end) of (xs, ys) with |(x - cx, y - cy).norm() - r| <= t, counted exactly as
+/// that expression counts them but without its square root (fit_circle_ransac's scoring). With
+/// `stop_at` > 0 counting may end early once the count can no longer exceed stop_at (the count returned
+/// is then at most stop_at).
+std::size_t count_ring_inliers(const std::vector<double>& xs, const std::vector<double>& ys, std::size_t begin,
+                               std::size_t end, double cx, double cy, double r, double t, std::size_t stop_at = 0);
+}  // namespace detail
+
 /// Centre of the band between the low and high `trim` quantiles of each coordinate (midrange).
 Eigen::Vector2d robust_midrange(const std::vector<Eigen::Vector2d>& pts, double trim);
 

@@ -330,6 +330,37 @@ TEST(CrossSection, CircleRansacIgnoresClutter) {
   EXPECT_NEAR(f->coverage, 1.0, 1e-12);
 }
 
+TEST(CrossSection, RingInlierCountMatchesTheSquareRootTest) {
+  // Oracle: the count by |norm - r| <= t itself, point by point. Random points, points placed on the
+  // ring's two boundaries (where the squared form could round the other way), and rings narrower than
+  // the threshold (no inner boundary).
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-3.0, 3.0), ang(0.0, 2 * M_PI);
+  for (int trial = 0; trial < 200; ++trial) {
+    const double cx = u(rng), cy = u(rng), r = trial % 10 == 0 ? 0.01 : 0.2 + std::abs(u(rng)), t = 0.02;
+    std::vector<double> xs, ys;
+    for (int i = 0; i < 300; ++i) {
+      const double a = ang(rng);
+      double rad = std::abs(u(rng));
+      if (i % 3 == 0) rad = r + t;        // on the outer boundary, as rounding leaves it
+      else if (i % 3 == 1) rad = r - t;   // on the inner one
+      xs.push_back(cx + rad * std::cos(a));
+      ys.push_back(cy + rad * std::sin(a));
+    }
+    std::size_t oracle = 0;
+    for (std::size_t m = 0; m < xs.size(); ++m)
+      oracle += std::abs(Eigen::Vector2d(xs[m] - cx, ys[m] - cy).norm() - r) <= t;
+    ASSERT_EQ(detail::count_ring_inliers(xs, ys, 0, xs.size(), cx, cy, r, t), oracle) << "trial " << trial;
+    // With a bound to beat: the same count when it beats the bound, at most the bound otherwise.
+    for (std::size_t bound : {oracle / 2, oracle, oracle + 5}) {
+      if (bound == 0) continue;
+      const std::size_t c = detail::count_ring_inliers(xs, ys, 0, xs.size(), cx, cy, r, t, bound);
+      if (oracle > bound) EXPECT_EQ(c, oracle);
+      else EXPECT_LE(c, bound);
+    }
+  }
+}
+
 TEST(CrossSection, CircleRansacStopsEarlyOnlyForCirclesOfNoUse) {
   // A circle holding 300 of 400 points (75 %) and 100 scattered points (seeded): asked for circles
   // holding at least 60 %, the adaptive sampling (a few dozen samples) still finds the true circle; asked
