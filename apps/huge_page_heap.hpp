@@ -25,18 +25,25 @@ class HugePageHeap : public tbb::task_scheduler_observer {
   HugePageHeap() {
 #ifdef __GLIBC__
     mallopt(M_TOP_PAD, 64 << 20);
-    // A block of 1 MiB (below the mmap threshold the caller set) grows the heap by itself and the pad.
-    if (void* probe = std::malloc(1 << 20)) {
+    constexpr std::size_t kProbe = 256 << 10;  // more than the heap's first 132 KiB: it grows the heap
+    if (void* probe = std::malloc(kProbe)) {
       const auto lo = reinterpret_cast<std::uintptr_t>(probe);
       std::free(probe);
-      main_lo_ = align_up(lo);
+      // The probe's end held the heap's free-space header: advised from the 2 MiB boundary past it.
+      main_lo_ = align_up(lo + kProbe + 64);
       main_hi_ = reinterpret_cast<std::uintptr_t>(sbrk(0));
-      if (main_hi_ > main_lo_) madvise(reinterpret_cast<void*>(main_lo_), main_hi_ - main_lo_, MADV_HUGEPAGE);
+      if (main_hi_ > main_lo_) {
+        madvise(reinterpret_cast<void*>(main_lo_), main_hi_ - main_lo_, MADV_HUGEPAGE);
+        main_skip_ = skip_to(lo, main_lo_);
+      }
     }
     observe(true);
 #endif
   }
-  ~HugePageHeap() override { observe(false); }
+  ~HugePageHeap() override {
+    observe(false);
+    std::free(main_skip_);
+  }
   HugePageHeap(const HugePageHeap&) = delete;
   HugePageHeap& operator=(const HugePageHeap&) = delete;
 
@@ -53,18 +60,31 @@ class HugePageHeap : public tbb::task_scheduler_observer {
     const auto at = reinterpret_cast<std::uintptr_t>(probe);
     std::free(probe);
     if (at >= main_lo_ && at < reinterpret_cast<std::uintptr_t>(sbrk(0))) return;  // the main heap
-    madvise(reinterpret_cast<void*>(at & ~(kArenaHeap - 1)), kArenaHeap, MADV_HUGEPAGE);
+    const std::uintptr_t heap = at & ~(kArenaHeap - 1);
+    madvise(reinterpret_cast<void*>(heap), kArenaHeap, MADV_HUGEPAGE);
+    [[maybe_unused]] static thread_local void* skipped = nullptr;
+    skipped = skip_to(at, align_up(at));
 #else
     (void)is_worker;
 #endif
   }
 
  private:
+  /// The 2 MiB range a heap's first block sits in already holds small pages (the heap's own header),
+  /// and a range that does cannot become a huge page: the free space from `at` up to the range's end
+  /// is taken by a block that is never touched nor freed (address space only), so later blocks start
+  /// on huge pages.
+  /// Returns the block (kept, so that the call is not optimised away).
+  static void* skip_to(std::uintptr_t at, std::uintptr_t boundary) {
+    constexpr std::uintptr_t kChunkOverhead = 64;
+    return boundary > at + 2 * kChunkOverhead ? std::malloc(boundary - at - 2 * kChunkOverhead) : nullptr;
+  }
   static std::uintptr_t align_up(std::uintptr_t a) {
     constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
     return (a + kHuge - 1) & ~(kHuge - 1);
   }
   std::uintptr_t main_lo_ = 0, main_hi_ = 0;
+  void* main_skip_ = nullptr;
 };
 
 }  // namespace slidemap::app
