@@ -134,6 +134,7 @@ const std::map<std::string, Entry>& entries() {
       SM_BOOL("slide.verification.sparse_base_hits", fusion.slide.verification.sparse_base_hits),
       SM_INT("slide.polish_iterations", fusion.slide.polish_iterations, 0, 100),
       SM_NUM("slide.polish_prune", fusion.slide.polish_prune),
+      SM_INT("slide.polish_prune_after", fusion.slide.polish_prune_after, 0, 100),
       SM_BOOL("slide.robust_extraction", fusion.slide.robust_extraction),
       SM_BOOL("fusion.weak_axis_fallback", weak_axis_fallback),
       SM_NUM("fusion.min_fit", min_fit),

@@ -257,7 +257,9 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     std::vector<PlaneFitSums> sums(n_hyp);
     // The polish in two halves: a hypothesis whose fit to the polish's planes after the first half lies
     // more than polish_prune below the best is polished no further and not scored (see polish_prune).
-    const int steps = config.polish_iterations, first_half = steps >= 2 ? steps / 2 : steps;
+    const int steps = config.polish_iterations;
+    const int first_half = config.polish_prune_after > 0 ? std::min(config.polish_prune_after, steps)
+                                                         : (steps >= 2 ? steps / 2 : steps);
     std::vector<double> half_fit(n_hyp, 0.0);
     std::vector<char> converged(n_hyp, 0), alive(n_hyp, 1);
     tbb::parallel_for(std::size_t{0}, n_hyp, [&](std::size_t k) {

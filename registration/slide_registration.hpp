@@ -48,10 +48,15 @@ struct SlideRegistrationConfig {
   /// Each hypothesis is polished by this many point-to-plane steps (polish_alignment) before it is
   /// scored; the answer stays the hypothesis's own transform (Algorithm 5's). 0 = scored as it is.
   int polish_iterations = 8;
-  /// After half the polish steps, a hypothesis whose fit to the polish's planes (polish_alignment's
-  /// `fit`, at the polish's scale) lies more than this below the best hypothesis's is polished no
-  /// further and not scored: it is not a candidate. <= 0: every hypothesis is polished and scored.
+  /// After polish_prune_after polish steps, a hypothesis whose fit to the polish's planes
+  /// (polish_alignment's `fit`, at the polish's scale) lies more than this below the best hypothesis's
+  /// is polished no further and not scored: it is not a candidate. <= 0: every hypothesis is polished
+  /// and scored. Measured without the pruning on the 996 hypotheses of 130 verified simulated pairs:
+  /// after 2 steps the chosen one lay at most 0.23 below the best (after 4: 0.25; after 1: 0.28), and
+  /// 0.4 drops 57 % of them (after 4: 57 %; after 1: 53 %).
   double polish_prune = 0.4;
+  /// The polish steps taken before that pruning (at most polish_iterations); 0 = half of them.
+  int polish_prune_after = 2;
   /// Algorithm 5 with the base's axis points moved, per theta group, by the lateral offset the two
   /// groups' hull profiles show (profile_offset): the detected axes need not pass through the same
   /// point of the section. Off (default) = the thesis's reference points: measured, it moves wrong
