@@ -33,19 +33,62 @@ double wrap_angle(double a) {
 }  // namespace
 
 std::vector<double> hull_profile(const std::vector<float>& image, int rot_bins, int rad_bins) {
-  std::vector<double> p(static_cast<std::size_t>(rot_bins), std::numeric_limits<double>::quiet_NaN());
-  double total = 0;
-  for (float v : image) total += v;
-  if (!(total > 0)) return p;
-  // Rows are rotation bins; a row is occupied when it holds a quarter of a uniform row's mass.
-  const double min_mass = 0.25 * total / rot_bins;
-  for (int t = 0; t < rot_bins; ++t) {
-    const float* row = image.data() + static_cast<std::size_t>(t) * rad_bins;
+  const auto rows = static_cast<std::size_t>(rot_bins);
+  std::vector<double> p(rows, std::numeric_limits<double>::quiet_NaN());
+  if (image.size() < rows * static_cast<std::size_t>(rad_bins)) return p;
+  // Per row (rotation bin): its mass and first moment.
+  std::vector<double> mass(rows), moment(rows);
+  for (std::size_t t = 0; t < rows; ++t) {
+    const float* row = image.data() + t * static_cast<std::size_t>(rad_bins);
     double m = 0, mr = 0;
     for (int r = 0; r < rad_bins; ++r) m += row[r], mr += row[r] * (r + 0.5);
-    if (m >= min_mass) p[static_cast<std::size_t>(t)] = mr / m;
+    mass[t] = m, moment[t] = mr;
   }
+  // Mirrored rows summed pairwise: the same total, to the bit, for the image with its rows mirrored.
+  double total = 0;
+  for (std::size_t t = 0; t < rows / 2; ++t) total += mass[t] + mass[rows - 1 - t];
+  if (rows % 2 == 1) total += mass[rows / 2];
+  if (!(total > 0)) return p;
+  // A row is occupied when it holds a quarter of a uniform row's mass.
+  const double min_mass = 0.25 * total / rot_bins;
+  for (std::size_t t = 0; t < rows; ++t)
+    if (mass[t] >= min_mass) p[t] = moment[t] / mass[t];
   return p;
+}
+
+int compared_levels(const SlideImageSet& a, const SlideImageSet& b) {
+  int n = 1;
+  for (const auto* set : {&a, &b})
+    for (const auto& im : set->images) n = std::max(n, static_cast<int>(im.levels.size()));
+  return n;
+}
+
+HullProfiles hull_profiles(const SlideImageSet& set, int levels) {
+  HullProfiles out;
+  out.levels = levels;
+  out.of.resize(set.images.size());
+  const int rot = set.rot_bins, rad = set.rad_bins;
+  tbb::parallel_for(std::size_t{0}, set.images.size(), [&](std::size_t i) {
+    const SlideImage& im = set.images[i];
+    if (!im.valid) return;
+    auto& p = out.of[i];
+    p.resize(static_cast<std::size_t>(levels));
+    // Below its own level an image is compared at its own level (at_level): the same profile.
+    for (int l = 0; l < levels; ++l)
+      p[static_cast<std::size_t>(l)] = l > 0 && &im.at_level(l) == &im.at_level(l - 1)
+                                           ? p[static_cast<std::size_t>(l - 1)]
+                                           : hull_profile(im.at_level(l), rot, rad);
+  });
+  return out;
+}
+
+HullProfiles reversed_hull_profiles(const HullProfiles& profiles) {
+  HullProfiles out;
+  out.levels = profiles.levels;
+  out.of.assign(profiles.of.rbegin(), profiles.of.rend());
+  for (auto& image : out.of)
+    for (auto& p : image) std::reverse(p.begin(), p.end());
+  return out;
 }
 
 double profile_difference(const std::vector<double>& a, const std::vector<double>& b, int shift) {
@@ -155,7 +198,8 @@ std::optional<Eigen::Vector2d> profile_offset(const std::vector<float>& a, const
   return delta;
 }
 
-SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& nw, const SlideCompareConfig& config) {
+SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& nw, const SlideCompareConfig& config,
+                                const HullProfiles* base_profiles, const HullProfiles* new_profiles) {
   const auto t0 = std::chrono::steady_clock::now();
   if (config.compression < 1) throw Error("slide compare config", "compression must be >= 1");
   if (config.min_overlap_m < 0 || config.separation_m < 0) throw Error("slide compare config", "distances must be >= 0");
@@ -190,28 +234,21 @@ SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& 
   // Offsets j: new image i meets base image i + j.
   const int j_lo = -(nn - 1), j_hi = nb - 1;
   const int n_off = j_hi - j_lo + 1;
-  int n_levels = 1;
-  for (const auto* set : {&base, &nw})
-    for (const auto& im : set->images) n_levels = std::max(n_levels, static_cast<int>(im.levels.size()));
+  const int n_levels = compared_levels(base, nw);
   // The Profile metric compares hull profiles: each image's, at each blur level, computed once rather
   // than for every offset and shift it meets (the same numbers, rot_bins times fewer operations).
   const bool by_profile = config.metric == SlideMetric::Profile;
-  auto profiles_of = [&](const SlideImageSet& set) {
-    std::vector<std::vector<std::vector<double>>> p(set.images.size());
-    if (!by_profile) return p;
-    tbb::parallel_for(std::size_t{0}, set.images.size(), [&](std::size_t i) {
-      const SlideImage& im = set.images[i];
-      if (!im.valid) return;
-      p[i].resize(static_cast<std::size_t>(n_levels));
-      // Below its own level an image is compared at its own level (at_level): the same profile.
-      for (int l = 0; l < n_levels; ++l)
-        p[i][static_cast<std::size_t>(l)] = l > 0 && &im.at_level(l) == &im.at_level(l - 1)
-                                                ? p[i][static_cast<std::size_t>(l - 1)]
-                                                : hull_profile(im.at_level(l), rot, rad);
-    });
-    return p;
+  HullProfiles computed_new, computed_base;
+  auto profiles_of = [&](const SlideImageSet& set, const HullProfiles* given,
+                         HullProfiles& computed) -> const HullProfiles* {
+    if (!by_profile) return &computed;  // empty, never read
+    if (!given) return &(computed = hull_profiles(set, n_levels));
+    if (given->levels != n_levels || given->of.size() != set.images.size())
+      throw Error("slide compare", "the hull profiles given were not computed for these image sets");
+    return given;
   };
-  const auto profiles_new = profiles_of(nw), profiles_base = profiles_of(base);
+  const auto& profiles_new = profiles_of(nw, new_profiles, computed_new)->of;
+  const auto& profiles_base = profiles_of(base, base_profiles, computed_base)->of;
   // The difference of new image i and base image bi (both valid) at their matched level l.
   auto indexed_difference = [&](int i, int bi, int l, int shift) {
     if (!by_profile) return pair_difference(nw.images[i], base.images[bi], shift);

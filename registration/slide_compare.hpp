@@ -93,9 +93,25 @@ struct SlideMatch {
   double compare_ms = 0.0;
 };
 
+/// The hull profiles of a set's images at blur levels 0 .. levels - 1 (hull_profile of at_level(l)),
+/// as the Profile metric compares them; empty for an invalid image.
+struct HullProfiles {
+  int levels = 0;
+  std::vector<std::vector<std::vector<double>>> of;  ///< [image][level][rotation row]
+};
+/// The blur levels compare_slide_images compares two sets at: the most either set's images keep.
+int compared_levels(const SlideImageSet& a, const SlideImageSet& b);
+HullProfiles hull_profiles(const SlideImageSet& set, int levels);
+/// The profiles of reversed_slide_images(set), from those of `set` (rows mirrored, images in reverse
+/// order): the same numbers hull_profiles computes on the reversed set.
+HullProfiles reversed_hull_profiles(const HullProfiles& profiles);
+
 /// Compares two image sets built with the same bins and radius (throws slidemap::Error otherwise).
+/// Under the Profile metric, the sets' hull profiles at compared_levels(base, images_new) may be
+/// given (a base compared with both orientations of a new scan needs them once); else computed here.
 SlideMatch compare_slide_images(const SlideImageSet& base, const SlideImageSet& images_new,
-                                const SlideCompareConfig& config = {});
+                                const SlideCompareConfig& config = {}, const HullProfiles* base_profiles = nullptr,
+                                const HullProfiles* new_profiles = nullptr);
 
 /// The difference of two images under `metric` (image layout rot-major, rad_bins per rotation bin);
 /// `shift` rotates `a` by that many rotation bins first: a'[t] = a[t - shift].
@@ -104,7 +120,9 @@ double image_difference(const std::vector<float>& a, const std::vector<float>& b
 
 /// The hull profile of an image (the Profile metric's representation): per rotation row, the mean
 /// radial bin of its mass (bin centres at r + 0.5), NaN where the row holds less than a quarter of a
-/// uniform row's mass (unknown, not empty). All NaN for an empty image.
+/// uniform row's mass (unknown, not empty). All NaN for an empty image. The image's mass is summed
+/// over pairs of mirrored rows (t, rot_bins - 1 - t), so the profile of the image with its rows
+/// mirrored is exactly this profile mirrored.
 std::vector<double> hull_profile(const std::vector<float>& image, int rot_bins, int rad_bins);
 
 /// The Profile metric between two hull profiles, `a` rotated by `shift` rows first (a'[t] = a[t - shift]):

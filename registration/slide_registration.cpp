@@ -142,12 +142,23 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
   const auto t_compare = std::chrono::steady_clock::now();
   SlideMatch best, m2;
   SlideImageSet backward;
-  tbb::parallel_invoke([&] { best = compare_slide_images(base_images, forward, config.compare); },
-                       [&] {
-                         if (!config.try_reversed_axis) return;
-                         backward = reversed_slide_images(forward);
-                         m2 = compare_slide_images(base_images, backward, config.compare);
-                       });
+  // The base's hull profiles serve both comparisons and the reversed set's are the forward's mirrored.
+  const bool by_profile = config.compare.metric == SlideMetric::Profile;
+  HullProfiles base_profiles, forward_profiles, backward_profiles;
+  if (by_profile) {
+    const int levels = compared_levels(base_images, forward);
+    tbb::parallel_invoke([&] { base_profiles = hull_profiles(base_images, levels); },
+                         [&] { forward_profiles = hull_profiles(forward, levels); });
+    if (config.try_reversed_axis) backward_profiles = reversed_hull_profiles(forward_profiles);
+  }
+  const HullProfiles* bp = by_profile ? &base_profiles : nullptr;
+  tbb::parallel_invoke(
+      [&] { best = compare_slide_images(base_images, forward, config.compare, bp, by_profile ? &forward_profiles : nullptr); },
+      [&] {
+        if (!config.try_reversed_axis) return;
+        backward = reversed_slide_images(forward);
+        m2 = compare_slide_images(base_images, backward, config.compare, bp, by_profile ? &backward_profiles : nullptr);
+      });
   const double compare_wall_ms = ms_since(t_compare);
   const SlideImageSet* chosen = &forward;
   SlideMatch other_match;

@@ -373,6 +373,48 @@ TEST(SlideCompare, HullProfileAndItsDifferenceByHand) {
   EXPECT_TRUE(std::isnan(profile_difference(sparse, q)));
 }
 
+TEST(SlideCompare, ReversedSetsProfilesAreTheMirroredProfilesAndMayBeGiven) {
+  // Oracle: hull_profile on each image of the reversed set itself, at every compared level, bit for bit
+  // (NaN where the row is unknown); and the comparison with the profiles given equals the one that
+  // computes them.
+  const PointCloud c = synthetic_tunnel(0, 8, 1, false, 30000);
+  const AxisResult a = straight_axis(8);
+  const SlideImageSet set = make_slide_images(c, a, SlideImageConfig{});
+  const SlideImageSet back = reversed_slide_images(set);
+  const int levels = compared_levels(set, back);
+  ASSERT_GT(levels, 1);
+  const HullProfiles mirrored = reversed_hull_profiles(hull_profiles(set, levels));
+  ASSERT_EQ(mirrored.of.size(), back.images.size());
+  std::size_t rows = 0;
+  for (std::size_t i = 0; i < back.images.size(); ++i) {
+    if (!back.images[i].valid) {
+      EXPECT_TRUE(mirrored.of[i].empty());
+      continue;
+    }
+    ASSERT_EQ(mirrored.of[i].size(), std::size_t(levels));
+    for (int l = 0; l < levels; ++l) {
+      const std::vector<double> own = hull_profile(back.images[i].at_level(l), back.rot_bins, back.rad_bins);
+      const std::vector<double>& got = mirrored.of[i][std::size_t(l)];
+      ASSERT_EQ(got.size(), own.size());
+      for (std::size_t t = 0; t < own.size(); ++t, ++rows) {
+        if (std::isnan(own[t])) EXPECT_TRUE(std::isnan(got[t])) << i << " " << l << " " << t;
+        else EXPECT_EQ(got[t], own[t]) << i << " " << l << " " << t;
+      }
+    }
+  }
+  EXPECT_GT(rows, 1000u);
+  const HullProfiles base_p = hull_profiles(set, levels);
+  const SlideMatch own = compare_slide_images(set, back, SlideCompareConfig{});
+  const SlideMatch given = compare_slide_images(set, back, SlideCompareConfig{}, &base_p, &mirrored);
+  ASSERT_EQ(own.found, given.found);
+  EXPECT_EQ(own.d_m, given.d_m);
+  EXPECT_EQ(own.score, given.score);
+  EXPECT_EQ(own.curve_score, given.curve_score);
+  // Profiles of other sets are refused.
+  const HullProfiles short_p = hull_profiles(set, levels - 1);
+  EXPECT_THROW(compare_slide_images(set, back, SlideCompareConfig{}, &short_p, &mirrored), Error);
+}
+
 TEST(SlideCompare, RollWindowExcludesTheHalfTurnOfASymmetricSection) {
   // The new images are the base's rotated by 190 degrees: the roll back, -190 = 170 degrees, matches
   // them exactly, and -10 degrees all but the asymmetric rows. Searched over the full circle the roll is
