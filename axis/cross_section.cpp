@@ -99,37 +99,36 @@ std::optional<Peaks> side_peaks(const std::vector<double>& x, double bin) {
   if (!(hi - lo > 4 * bin)) return std::nullopt;
   const int nb = static_cast<int>(std::ceil((hi - lo) / bin)) + 1;
   auto bin_of = [&](double v) { return static_cast<int>(std::floor((v - lo) / bin)); };
-  std::vector<double> h(static_cast<std::size_t>(nb), 0.0);
-  std::size_t below = 0;
-  for (double v : x) {
-    const int b = bin_of(v);
-    if (b < 0) ++below;
-    else if (b < nb) h[static_cast<std::size_t>(b)] += 1.0;
+  // The values sorted by bin (counting sort, stable): bucket 0 holds those below the bins, 1 .. nb the
+  // bins, nb + 1 those above. The median and the peaks' windows below are order statistics of runs of
+  // buckets (bin_of is monotone in v), so they are selected there instead of from all of x.
+  const std::size_t n = x.size(), buckets = static_cast<std::size_t>(nb) + 2;
+  std::vector<int> bucket(n);
+  std::vector<std::size_t> start(buckets + 1, 0);
+  for (std::size_t m = 0; m < n; ++m) {
+    const int b = bin_of(x[m]);
+    bucket[m] = b < 0 ? 0 : (b < nb ? b + 1 : nb + 1);
+    ++start[static_cast<std::size_t>(bucket[m]) + 1];
   }
-  // The median (quantile()'s rank): bin_of is monotone in v, so its bin follows from the counts and it
-  // is selected among that bin's points only; by a full selection if it lies outside the bins.
+  for (std::size_t k = 0; k < buckets; ++k) start[k + 1] += start[k];
+  std::vector<double> by_bin(n);
+  {
+    std::vector<std::size_t> next(start.begin(), start.end() - 1);
+    for (std::size_t m = 0; m < n; ++m) by_bin[next[static_cast<std::size_t>(bucket[m])]++] = x[m];
+  }
+  std::vector<double> h(static_cast<std::size_t>(nb), 0.0);
+  for (int b = 0; b < nb; ++b) h[static_cast<std::size_t>(b)] = double(start[static_cast<std::size_t>(b) + 2] - start[static_cast<std::size_t>(b) + 1]);
+  // The median (quantile()'s rank): the bucket that holds its rank, selected among that bucket's values.
   double med = 0.0;
   {
-    const std::size_t k = quantile_rank(x.size(), 0.5);
-    std::size_t before = below;
-    int in = -1;
-    for (int b = 0; b < nb && k >= before; ++b) {
-      const auto c = static_cast<std::size_t>(h[static_cast<std::size_t>(b)]);
-      if (k < before + c) in = b;
-      else before += c;
-      if (in >= 0) break;
-    }
-    std::vector<double> s;
-    if (in >= 0) {
-      for (double v : x)
-        if (bin_of(v) == in) s.push_back(v);
-      const auto kth = s.begin() + static_cast<std::ptrdiff_t>(k - before);
-      std::nth_element(s.begin(), kth, s.end());
-      med = *kth;
-    } else {
-      s = x;
-      med = quantile(s, 0.5);
-    }
+    const std::size_t k = quantile_rank(n, 0.5);
+    std::size_t in = 0;
+    while (start[in + 1] <= k) ++in;
+    std::vector<double> s(by_bin.begin() + static_cast<std::ptrdiff_t>(start[in]),
+                          by_bin.begin() + static_cast<std::ptrdiff_t>(start[in + 1]));
+    const auto kth = s.begin() + static_cast<std::ptrdiff_t>(k - start[in]);
+    std::nth_element(s.begin(), kth, s.end());
+    med = *kth;
   }
   std::vector<double> hs(h.size(), 0.0);  // 3-bin box smoothing so a wall split over two bins counts whole
   for (int b = 0; b < nb; ++b)
@@ -169,10 +168,17 @@ std::optional<Peaks> side_peaks(const std::vector<double>& x, double bin) {
       if (b + d >= 0 && b + d < nb && h[static_cast<std::size_t>(b + d)] > h[static_cast<std::size_t>(braw)]) braw = b + d;
     double c = lo + (braw + 0.5) * bin;
     // Each step's centre is a point of its window, so every window lies within 2 + 1.5 + 1.5 bins of
-    // the first centre: the points there are gathered once (in order, so the medians are the same).
+    // the first centre: the points there are gathered once, from the buckets that can hold them.
+    const double reach = 5.5 * bin;
+    auto bucket_of = [&](double v) {
+      const int q = bin_of(v);
+      return static_cast<std::size_t>(q < 0 ? 0 : (q < nb ? q + 1 : nb + 1));
+    };
+    // One bucket more on each side: the window's bounds are rounded, the test below is exact.
+    const std::size_t first = bucket_of(c - reach), last = std::min(bucket_of(c + reach) + 1, buckets - 1);
     std::vector<double> pool;
-    for (double v : x)
-      if (std::abs(v - c) <= 5.5 * bin) pool.push_back(v);
+    for (std::size_t m = start[first > 0 ? first - 1 : 0], e = start[last + 1]; m < e; ++m)
+      if (std::abs(by_bin[m] - c) <= reach) pool.push_back(by_bin[m]);
     for (int it = 0; it < 3; ++it) {
       std::vector<double> near;
       for (double v : pool)
@@ -341,6 +347,8 @@ std::optional<SectionFit> fit_rectangle(const std::vector<Eigen::Vector2d>& pts,
                                         const std::optional<Eigen::Vector2d>& typical_half) {
   if (pts.size() < 10 || !(threshold > 0)) return std::nullopt;
   std::vector<double> x, y;
+  x.reserve(pts.size());
+  y.reserve(pts.size());
   for (const auto& p : pts) x.push_back(p.x()), y.push_back(p.y());
   const auto px = side_peaks(x, threshold), py = side_peaks(y, threshold);
   if (!px || !py) return std::nullopt;

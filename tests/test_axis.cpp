@@ -330,6 +330,110 @@ TEST(CrossSection, CircleRansacIgnoresClutter) {
   EXPECT_NEAR(f->coverage, 1.0, 1e-12);
 }
 
+namespace {
+/// The rectangle fit's wall positions along one coordinate, from the definition with full sorts (the
+/// oracle of RectangleFitWallsMatchTheirDefinition): the 0.2 % and 99.8 % values, a histogram of
+/// `bin` wide bins between them, the median, on each side of it the outermost local peak of the 3-bin
+/// smoothed histogram holding 30 % of the side's largest, refined three times to the median of the
+/// values within 2, 1.5, 1.5 bins (and 5.5 bins of the first centre).
+std::optional<std::pair<double, double>> walls_by_definition(std::vector<double> x, double bin) {
+  auto rank = [](std::size_t n, double q) { return std::min(n - 1, static_cast<std::size_t>(q * double(n - 1) + 0.5)); };
+  auto median = [&](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[rank(v.size(), 0.5)];
+  };
+  std::vector<double> sorted = x;
+  std::sort(sorted.begin(), sorted.end());
+  const double lo = sorted[rank(x.size(), 0.002)], hi = sorted[rank(x.size(), 0.998)];
+  if (!(hi - lo > 4 * bin)) return std::nullopt;
+  const int nb = static_cast<int>(std::ceil((hi - lo) / bin)) + 1;
+  std::vector<double> h(nb, 0.0), hs(nb, 0.0);
+  for (double v : x) {
+    const int b = static_cast<int>(std::floor((v - lo) / bin));
+    if (b >= 0 && b < nb) h[b] += 1.0;
+  }
+  const double med = median(x);
+  for (int b = 0; b < nb; ++b)
+    for (int d = -1; d <= 1; ++d)
+      if (b + d >= 0 && b + d < nb) hs[b] += h[b + d];
+  int best_lo = -1, best_hi = -1;
+  for (int b = 0; b < nb; ++b) {
+    const double centre = lo + (b + 0.5) * bin;
+    if (centre < med && (best_lo < 0 || hs[b] > hs[best_lo])) best_lo = b;
+    if (centre > med && (best_hi < 0 || hs[b] >= hs[best_hi])) best_hi = b;
+  }
+  if (best_lo < 0 || best_hi < 0) return std::nullopt;
+  auto local_max = [&](int b) { return (b == 0 || hs[b] >= hs[b - 1]) && (b + 1 == nb || hs[b] >= hs[b + 1]); };
+  for (int b = 0; b < best_lo; ++b)
+    if (local_max(b) && hs[b] >= 0.3 * hs[best_lo]) {
+      best_lo = b;
+      break;
+    }
+  for (int b = nb - 1; b > best_hi; --b)
+    if (local_max(b) && hs[b] >= 0.3 * hs[best_hi]) {
+      best_hi = b;
+      break;
+    }
+  auto refine = [&](int b) {
+    int braw = b;
+    for (int d = -1; d <= 1; ++d)
+      if (b + d >= 0 && b + d < nb && h[b + d] > h[braw]) braw = b + d;
+    const double c0 = lo + (braw + 0.5) * bin;
+    double c = c0;
+    for (int it = 0; it < 3; ++it) {
+      std::vector<double> near;
+      for (double v : x)
+        if (std::abs(v - c0) <= 5.5 * bin && std::abs(v - c) <= (it == 0 ? 2.0 : 1.5) * bin) near.push_back(v);
+      if (near.empty()) break;
+      c = median(near);
+    }
+    return c;
+  };
+  return std::pair{refine(best_lo), refine(best_hi)};
+}
+}  // namespace
+
+TEST(CrossSection, RectangleFitWallsMatchTheirDefinition) {
+  // Random box sections (walls, floor, ceiling; noise, clutter inside, stray points outside, values
+  // repeated on a grid so that ties occur): fit_rectangle's centre and half size without a prior are
+  // the mid-point and half distance of the walls its definition gives, to the bit.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::normal_distribution<double> noise(0.0, 0.01);
+  int compared = 0;
+  for (int trial = 0; trial < 120; ++trial) {
+    const double w = 1.0 + 3.0 * u(rng), hgt = 1.0 + 3.0 * u(rng), cx = u(rng) - 0.5, cy = u(rng) - 0.5;
+    const int n = 200 + static_cast<int>(4000 * u(rng));
+    const bool grid = trial % 3 == 0;  // coordinates on a 5 mm grid: many equal values
+    std::vector<Eigen::Vector2d> pts;
+    for (int i = 0; i < n; ++i) {
+      const double t = u(rng), side = u(rng);
+      Eigen::Vector2d p;
+      if (side < 0.3) p = {cx - w / 2 + noise(rng), cy + (t - 0.5) * hgt};
+      else if (side < 0.6) p = {cx + w / 2 + noise(rng), cy + (t - 0.5) * hgt};
+      else if (side < 0.75) p = {cx + (t - 0.5) * w, cy - hgt / 2 + noise(rng)};
+      else if (side < 0.9) p = {cx + (t - 0.5) * w, cy + hgt / 2 + noise(rng)};
+      else if (side < 0.97) p = {cx + (u(rng) - 0.5) * 0.8 * w, cy + (u(rng) - 0.5) * 0.8 * hgt};  // clutter
+      else p = {cx + (u(rng) - 0.5) * 3 * w, cy + (u(rng) - 0.5) * 3 * hgt};  // strays
+      if (grid) p = (p / 0.005).array().round() * 0.005;
+      pts.push_back(p);
+    }
+    const double threshold = 0.02 + 0.06 * u(rng);
+    std::vector<double> xs, ys;
+    for (const auto& p : pts) xs.push_back(p.x()), ys.push_back(p.y());
+    const auto wx = walls_by_definition(xs, threshold), wy = walls_by_definition(ys, threshold);
+    const auto fit = fit_rectangle(pts, threshold);
+    ASSERT_EQ(fit.has_value(), wx && wy) << "trial " << trial;
+    if (!fit) continue;
+    ++compared;
+    EXPECT_EQ(fit->centre.x(), 0.5 * (wx->first + wx->second)) << "trial " << trial;
+    EXPECT_EQ(fit->centre.y(), 0.5 * (wy->first + wy->second)) << "trial " << trial;
+    EXPECT_EQ(fit->half_size_m.x(), 0.5 * (wx->second - wx->first)) << "trial " << trial;
+    EXPECT_EQ(fit->half_size_m.y(), 0.5 * (wy->second - wy->first)) << "trial " << trial;
+  }
+  EXPECT_GT(compared, 100);
+}
+
 TEST(CrossSection, RingInlierCountMatchesTheSquareRootTest) {
   // Oracle: the count by |norm - r| <= t itself, point by point. Random points, points placed on the
   // ring's two boundaries (where the squared form could round the other way), and rings narrower than
