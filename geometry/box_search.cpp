@@ -118,7 +118,12 @@ struct BoxSearch::Impl {
     std::vector<std::size_t> ids(points.size());
     for (std::size_t i = 0; i < ids.size(); ++i) ids[i] = i;
     tree.insert(ids.begin(), ids.end());
+    // Subtrees side by side (the same splits, so the same tree): when the other core is free, it helps.
+#ifdef CGAL_LINKED_WITH_TBB
+    tree.build<CGAL::Parallel_tag>();
+#else
     tree.build();
+#endif
   }
   static std::vector<Point> make_points(const std::vector<Eigen::Vector3f>& pts) {
     std::vector<Point> out;
