@@ -1,6 +1,9 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "axis/assess.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <chrono>
@@ -36,22 +39,25 @@ struct PolarPoint {
 
 std::vector<PolarPoint> polar_coordinates(const PointCloud& cloud, const NaturalAxis& axis, int sectors) {
   std::vector<PolarPoint> out(cloud.size());
-  std::size_t segment = 0;  // the previous point's: the cloud comes in voxel order, so mostly the same
-  for (std::size_t i = 0; i < cloud.size(); ++i) {
-    const Eigen::Vector3d p = cloud.points[i].cast<double>();
-    const AxisProjection pr = axis.project(p, segment);
-    segment = pr.segment;
-    const AxisFrame f = axis.frame_at(pr.s_m);
-    const Eigen::Vector3d d = p - f.origin;
-    const double x = d.dot(f.lateral), y = d.dot(f.gravity_ref);
-    // Angle from the gravity reference, counter-clockwise looking along +t.
-    const double phi = std::atan2(-x, y) + M_PI;
-    out[i].s = pr.s_m;
-    out[i].r = std::hypot(x, y);
-    out[i].sector = std::min(sectors - 1, static_cast<int>(phi / (2 * M_PI) * sectors));
-    out[i].inside = !pr.beyond_ends;
-    if (pr.beyond_ends) out[i].past = std::abs(d.dot(f.tangent));
-  }
+  // In blocks side by side (the projection is the same from any hint segment: NaturalAxis::project).
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cloud.size(), 2048), [&](const auto& range) {
+    std::size_t segment = 0;  // the previous point's: the cloud comes in voxel order, so mostly the same
+    for (std::size_t i = range.begin(); i != range.end(); ++i) {
+      const Eigen::Vector3d p = cloud.points[i].cast<double>();
+      const AxisProjection pr = axis.project(p, segment);
+      segment = pr.segment;
+      const AxisFrame f = axis.frame_at(pr.s_m);
+      const Eigen::Vector3d d = p - f.origin;
+      const double x = d.dot(f.lateral), y = d.dot(f.gravity_ref);
+      // Angle from the gravity reference, counter-clockwise looking along +t.
+      const double phi = std::atan2(-x, y) + M_PI;
+      out[i].s = pr.s_m;
+      out[i].r = std::hypot(x, y);
+      out[i].sector = std::min(sectors - 1, static_cast<int>(phi / (2 * M_PI) * sectors));
+      out[i].inside = !pr.beyond_ends;
+      if (pr.beyond_ends) out[i].past = std::abs(d.dot(f.tangent));
+    }
+  });
   return out;
 }
 

@@ -1,6 +1,9 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "axis/scene_scale.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
@@ -58,41 +61,46 @@ std::vector<double> nearest_distances(const PointCloud& cloud, const std::vector
   // The points themselves in cell order, so a cell's points are read from one run of memory.
   std::vector<Eigen::Vector3f> sorted(n);
   for (std::size_t m = 0; m < n; ++m) sorted[m] = cloud.points[order[m]];
-  std::vector<double> out;
-  out.reserve(samples.size());
+  // The samples side by side; one still unsure after the grid's shells is answered afterwards.
+  std::vector<double> out(samples.size(), -1.0);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, samples.size(), 256), [&](const auto& range) {
+    for (std::size_t s = range.begin(); s != range.end(); ++s) {
+      const std::size_t i = samples[s];
+      const Eigen::Vector3d q = cloud.points[i].cast<double>();
+      const Eigen::Array3i c = cell_of(q);
+      double best2 = std::numeric_limits<double>::infinity();
+      auto visit = [&](const Eigen::Array3i& at) {
+        if ((at < 0).any() || (at >= dims).any()) return;
+        // A cell no nearer than the best point found cannot hold a nearer one (the scan's density is
+        // uneven: next to the sensor a cell holds hundreds of points).
+        const Eigen::Array3d cell_lo = box.min.array() + at.cast<double>() * h;
+        const Eigen::Array3d gap = (cell_lo - q.array()).max(q.array() - (cell_lo + h)).max(0.0);
+        if (gap.matrix().squaredNorm() >= best2) return;
+        const std::size_t k = index_of(at);
+        for (std::uint32_t m = start[k]; m < start[k + 1]; ++m)
+          if (order[m] != i) best2 = std::min(best2, (sorted[m].cast<double>() - q).squaredNorm());
+      };
+      // Cube shells of Chebyshev radius R around the sample's cell: after shell R every point within R h
+      // of the sample has been seen (it lies at most R cells away on each axis). A sample still unsure
+      // after 3 shells (an isolated point) asks a k-d tree, built for the first such sample.
+      bool sure = false;
+      for (int R = 0; R <= 3 && !sure; ++R) {
+        for (int dx = -R; dx <= R; ++dx)
+          for (int dy = -R; dy <= R; ++dy)
+            for (int dz = -R; dz <= R; ++dz)
+              if (std::max({std::abs(dx), std::abs(dy), std::abs(dz)}) == R) visit(c + Eigen::Array3i(dx, dy, dz));
+        sure = R >= 1 && best2 <= double(R) * h * double(R) * h;
+      }
+      if (sure) out[s] = std::sqrt(best2);
+    }
+  });
+  // The unsure (isolated) samples ask a k-d tree, built for the first of them.
   std::optional<KnnIndex> tree;
-  for (std::size_t i : samples) {
-    const Eigen::Vector3d q = cloud.points[i].cast<double>();
-    const Eigen::Array3i c = cell_of(q);
-    double best2 = std::numeric_limits<double>::infinity();
-    auto visit = [&](const Eigen::Array3i& at) {
-      if ((at < 0).any() || (at >= dims).any()) return;
-      // A cell no nearer than the best point found cannot hold a nearer one (the scan's density is
-      // uneven: next to the sensor a cell holds hundreds of points).
-      const Eigen::Array3d cell_lo = box.min.array() + at.cast<double>() * h;
-      const Eigen::Array3d gap = (cell_lo - q.array()).max(q.array() - (cell_lo + h)).max(0.0);
-      if (gap.matrix().squaredNorm() >= best2) return;
-      const std::size_t k = index_of(at);
-      for (std::uint32_t m = start[k]; m < start[k + 1]; ++m)
-        if (order[m] != i) best2 = std::min(best2, (sorted[m].cast<double>() - q).squaredNorm());
-    };
-    // Cube shells of Chebyshev radius R around the sample's cell: after shell R every point within R h
-    // of the sample has been seen (it lies at most R cells away on each axis). A sample still unsure
-    // after 3 shells (an isolated point) asks a k-d tree, built for the first such sample.
-    bool sure = false;
-    for (int R = 0; R <= 3 && !sure; ++R) {
-      for (int dx = -R; dx <= R; ++dx)
-        for (int dy = -R; dy <= R; ++dy)
-          for (int dz = -R; dz <= R; ++dz)
-            if (std::max({std::abs(dx), std::abs(dy), std::abs(dz)}) == R) visit(c + Eigen::Array3i(dx, dy, dz));
-      sure = R >= 1 && best2 <= double(R) * h * double(R) * h;
-    }
-    if (!sure) {
-      if (!tree) tree.emplace(cloud.points);
-      const auto k = tree->knn(q, 2);
-      best2 = k.size() == 2 ? k[1].squared_distance_m2 : 0.0;
-    }
-    out.push_back(std::sqrt(best2));
+  for (std::size_t s = 0; s < samples.size(); ++s) {
+    if (out[s] >= 0.0) continue;
+    if (!tree) tree.emplace(cloud.points);
+    const auto k = tree->knn(cloud.points[samples[s]].cast<double>(), 2);
+    out[s] = std::sqrt(k.size() == 2 ? k[1].squared_distance_m2 : 0.0);
   }
   return out;
 }

@@ -2,6 +2,7 @@
 // Tests of axis/: the NaturalAxis queries, the smoothing spline, and every detector against analytic
 // clouds with an exact centre curve (and simulated worlds with their true centerline, when built).
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -862,6 +863,26 @@ TEST_P(Detector, SimulatedJunctionScansFollowTheMainTunnel) {
       EXPECT_LT(static_cast<double>(main_marked) / main, 0.02) << "scan " << js.index;
     }
   }
+}
+
+TEST(SlicesAxis, TheSameOnAnyNumberOfThreads) {
+  // The slices, the scale's spacing samples and the assessment's projections run side by side, each
+  // a pure function of its input: one thread and two give the same axis, bit for bit.
+  const PointCloud& cloud = tunnel_scans()[1].cloud;
+  auto run_with = [&](int threads) {
+    tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
+    return detect_axis(cloud, AxisMethod::slices, AxisConfig{});
+  };
+  const AxisResult a = run_with(1), b = run_with(2);
+  ASSERT_EQ(a.status, AxisStatus::ok);
+  ASSERT_EQ(a.axis.size(), b.axis.size());
+  for (std::size_t i = 0; i < a.axis.size(); ++i) {
+    EXPECT_TRUE(a.axis.points()[i] == b.axis.points()[i]) << i;
+    EXPECT_EQ(a.axis.confidence()[i], b.axis.confidence()[i]) << i;
+  }
+  EXPECT_EQ(a.tunnel_radius_m, b.tunnel_radius_m);
+  EXPECT_EQ(a.point_spacing_m, b.point_spacing_m);
+  EXPECT_EQ(a.side_branch, b.side_branch);
 }
 
 #endif  // SLIDEMAP_AXIS_TEST_SIMULATION
