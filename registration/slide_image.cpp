@@ -84,10 +84,13 @@ std::vector<double> blur_image(const std::vector<double>& hist, const BlurKernel
     for (int tb = 0; tb < rot; ++tb) {
       const double v = hist[static_cast<std::size_t>(tb) * rad + rb];
       if (v == 0.0) continue;
+      // The destination row, wrapped round as often as the kernel needs: the same rows as a modulo.
+      int dst = tb + first;
+      while (dst < 0) dst += rot;
+      while (dst >= rot) dst -= rot;
       for (std::size_t a = 0; a < w.size(); ++a) {
-        int dst = (tb + first + static_cast<int>(a)) % rot;
-        if (dst < 0) dst += rot;
         tmp[static_cast<std::size_t>(dst) * rad + rb] += w[a] * v;
+        if (++dst == rot) dst = 0;
       }
     }
   }
