@@ -7,6 +7,10 @@
 #include <cmath>
 #include <random>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace slidemap {
 namespace {
 
@@ -235,8 +239,30 @@ std::size_t count_ring_inliers(const std::vector<double>& xs, const std::vector<
   for (std::size_t b = begin; b < end; b += kBlock) {
     if (stop_at > 0 && count + (end - b) <= stop_at) break;
     const std::size_t e = std::min(end, b + kBlock);
-    std::size_t in = 0, maybe = 0;
-    for (std::size_t m = b; m < e; ++m) {
+    std::size_t in = 0, maybe = 0, m = b;
+#if defined(__SSE2__)
+    // Two points at a time, the same IEEE operations as the loop below (the compiler leaves it scalar).
+    {
+      const __m128d vcx = _mm_set1_pd(cx), vcy = _mm_set1_pd(cy);
+      const __m128d vil = _mm_set1_pd(in_lo), vih = _mm_set1_pd(in_hi);
+      const __m128d vol = _mm_set1_pd(out_lo), voh = _mm_set1_pd(out_hi);
+      __m128i cin = _mm_setzero_si128(), cmaybe = _mm_setzero_si128();
+      for (; m + 2 <= e; m += 2) {
+        const __m128d dx = _mm_sub_pd(_mm_loadu_pd(xs.data() + m), vcx);
+        const __m128d dy = _mm_sub_pd(_mm_loadu_pd(ys.data() + m), vcy);
+        const __m128d d2 = _mm_add_pd(_mm_mul_pd(dx, dx), _mm_mul_pd(dy, dy));
+        // All-ones lanes where the test holds: subtracting them counts.
+        cin = _mm_sub_epi64(cin, _mm_castpd_si128(_mm_and_pd(_mm_cmpge_pd(d2, vil), _mm_cmple_pd(d2, vih))));
+        cmaybe = _mm_sub_epi64(cmaybe, _mm_castpd_si128(_mm_and_pd(_mm_cmpge_pd(d2, vol), _mm_cmple_pd(d2, voh))));
+      }
+      alignas(16) std::int64_t lanes[4];
+      _mm_store_si128(reinterpret_cast<__m128i*>(lanes), cin);
+      _mm_store_si128(reinterpret_cast<__m128i*>(lanes + 2), cmaybe);
+      in = static_cast<std::size_t>(lanes[0] + lanes[1]);
+      maybe = static_cast<std::size_t>(lanes[2] + lanes[3]);
+    }
+#endif
+    for (; m < e; ++m) {
       const double dx = xs[m] - cx, dy = ys[m] - cy, d2 = dx * dx + dy * dy;
       in += (d2 >= in_lo) & (d2 <= in_hi);
       maybe += (d2 >= out_lo) & (d2 <= out_hi);
@@ -245,8 +271,8 @@ std::size_t count_ring_inliers(const std::vector<double>& xs, const std::vector<
       count += in;
       continue;
     }
-    for (std::size_t m = b; m < e; ++m)
-      count += std::abs(Eigen::Vector2d(xs[m] - cx, ys[m] - cy).norm() - r) <= t;
+    for (std::size_t k = b; k < e; ++k)
+      count += std::abs(Eigen::Vector2d(xs[k] - cx, ys[k] - cy).norm() - r) <= t;
   }
   return count;
 }
