@@ -107,7 +107,13 @@ void sort_unique_indices(std::vector<std::size_t>& v) {
 }  // namespace
 
 bool OrientedBox::contains(const Eigen::Vector3d& p) const {
-  const Eigen::Vector3d local = rotation.transpose() * (p - center);
+  const Eigen::Vector3d d = p - center;
+  // A point well outside the slab of the box's third axis (a slice's or an image's thin one) is
+  // rejected on that axis alone; the margin lies far above the rounding of either way of computing the
+  // coordinate, so every other point gets the full test below and the answer is the same.
+  const double margin = 1e-12 * (std::abs(d.x()) + std::abs(d.y()) + std::abs(d.z()));
+  if (std::abs(rotation.col(2).dot(d)) > half_extent_m.z() + margin) return false;
+  const Eigen::Vector3d local = rotation.transpose() * d;
   return (local.cwiseAbs().array() <= half_extent_m.array()).all();
 }
 
