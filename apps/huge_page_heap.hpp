@@ -72,9 +72,9 @@ class HugePageHeap : public tbb::task_scheduler_observer {
  private:
   /// The 2 MiB range a heap's first block sits in already holds small pages (the heap's own header),
   /// and a range that does cannot become a huge page: the free space from `at` up to the range's end
-  /// is taken by a block that is never touched nor freed (address space only), so later blocks start
-  /// on huge pages.
-  /// Returns the block (kept, so that the call is not optimised away).
+  /// is taken by a block that is never touched (address space only; a worker's is never freed, the
+  /// main heap's at exit), so later blocks start on huge pages. Returns the block: kept, so that the
+  /// call is not optimised away.
   static void* skip_to(std::uintptr_t at, std::uintptr_t boundary) {
     constexpr std::uintptr_t kChunkOverhead = 64;
     return boundary > at + 2 * kChunkOverhead ? std::malloc(boundary - at - 2 * kChunkOverhead) : nullptr;

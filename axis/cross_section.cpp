@@ -121,7 +121,7 @@ std::optional<Peaks> side_peaks(const std::vector<double>& x, double bin) {
     for (std::size_t m = 0; m < n; ++m) by_bin[next[static_cast<std::size_t>(bucket[m])]++] = x[m];
   }
   std::vector<double> h(static_cast<std::size_t>(nb), 0.0);
-  for (int b = 0; b < nb; ++b) h[static_cast<std::size_t>(b)] = double(start[static_cast<std::size_t>(b) + 2] - start[static_cast<std::size_t>(b) + 1]);
+  for (std::size_t b = 0; b < static_cast<std::size_t>(nb); ++b) h[b] = double(start[b + 2] - start[b + 1]);
   // The median (quantile()'s rank): the bucket that holds its rank, selected among that bucket's values.
   double med = 0.0;
   {
@@ -327,7 +327,8 @@ std::optional<SectionFit> fit_circle_ransac(const std::vector<Eigen::Vector2d>& 
     const auto c = circle_from_3(pts[i], pts[j], pts[k]);
     if (!c || (*c)(2) < min_radius || (*c)(2) > max_radius) continue;
     // Scored until it can no longer beat the best (the same choice, sooner).
-    const std::size_t score = detail::count_ring_inliers(sx, sy, 0, sx.size(), (*c)(0), (*c)(1), (*c)(2), threshold, best_score);
+    const std::size_t score =
+        detail::count_ring_inliers(sx, sy, 0, sx.size(), (*c)(0), (*c)(1), (*c)(2), threshold, best_score);
     if (score > best_score) best_score = score, best = c;
   }
   if (!best) return std::nullopt;

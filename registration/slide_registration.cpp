@@ -152,13 +152,14 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     if (config.try_reversed_axis) backward_profiles = reversed_hull_profiles(forward_profiles);
   }
   const HullProfiles* bp = by_profile ? &base_profiles : nullptr;
-  tbb::parallel_invoke(
-      [&] { best = compare_slide_images(base_images, forward, config.compare, bp, by_profile ? &forward_profiles : nullptr); },
-      [&] {
-        if (!config.try_reversed_axis) return;
-        backward = reversed_slide_images(forward);
-        m2 = compare_slide_images(base_images, backward, config.compare, bp, by_profile ? &backward_profiles : nullptr);
-      });
+  const HullProfiles* fp = by_profile ? &forward_profiles : nullptr;
+  const HullProfiles* rp = by_profile ? &backward_profiles : nullptr;
+  tbb::parallel_invoke([&] { best = compare_slide_images(base_images, forward, config.compare, bp, fp); },
+                       [&] {
+                         if (!config.try_reversed_axis) return;
+                         backward = reversed_slide_images(forward);
+                         m2 = compare_slide_images(base_images, backward, config.compare, bp, rp);
+                       });
   const double compare_wall_ms = ms_since(t_compare);
   const SlideImageSet* chosen = &forward;
   SlideMatch other_match;
