@@ -338,7 +338,9 @@ namespace {
 /// smoothed histogram holding 30 % of the side's largest, refined three times to the median of the
 /// values within 2, 1.5, 1.5 bins (and 5.5 bins of the first centre).
 std::optional<std::pair<double, double>> walls_by_definition(std::vector<double> x, double bin) {
-  auto rank = [](std::size_t n, double q) { return std::min(n - 1, static_cast<std::size_t>(q * double(n - 1) + 0.5)); };
+  auto rank = [](std::size_t n, double q) {
+    return std::min(n - 1, static_cast<std::size_t>(q * double(n - 1) + 0.5));
+  };
   auto median = [&](std::vector<double> v) {
     std::sort(v.begin(), v.end());
     return v[rank(v.size(), 0.5)];
