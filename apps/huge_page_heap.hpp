@@ -31,9 +31,9 @@ class HugePageHeap : public tbb::task_scheduler_observer {
       std::free(probe);
       // The probe's end held the heap's free-space header: advised from the 2 MiB boundary past it.
       main_lo_ = align_up(lo + kProbe + 64);
-      main_hi_ = reinterpret_cast<std::uintptr_t>(sbrk(0));
-      if (main_hi_ > main_lo_) {
-        madvise(reinterpret_cast<void*>(main_lo_), main_hi_ - main_lo_, MADV_HUGEPAGE);
+      const auto hi = reinterpret_cast<std::uintptr_t>(sbrk(0));
+      if (hi > main_lo_) {
+        madvise(reinterpret_cast<void*>(main_lo_), hi - main_lo_, MADV_HUGEPAGE);
         main_skip_ = skip_to(lo, main_lo_);
       }
     }
@@ -83,7 +83,7 @@ class HugePageHeap : public tbb::task_scheduler_observer {
     constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
     return (a + kHuge - 1) & ~(kHuge - 1);
   }
-  std::uintptr_t main_lo_ = 0, main_hi_ = 0;
+  std::uintptr_t main_lo_ = 0;  ///< where the main heap's advised range starts
   void* main_skip_ = nullptr;
 };
 

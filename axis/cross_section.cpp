@@ -310,10 +310,9 @@ std::optional<SectionFit> fit_circle_ransac(const std::vector<Eigen::Vector2d>& 
   std::mt19937 rng(seed);
   std::uniform_int_distribution<std::size_t> pick(0, n - 1);
   // Score on an even subsample: the inlier count of a few hundred points ranks hypotheses well enough.
-  // The subsample and the points are laid out as coordinate arrays for count_ring_inliers.
+  // The subsample is laid out as coordinate arrays for count_ring_inliers.
   const std::size_t stride = std::max<std::size_t>(1, n / 600);
-  std::vector<double> sx, sy, ax(n), ay(n);
-  for (std::size_t m = 0; m < n; ++m) ax[m] = pts[m].x(), ay[m] = pts[m].y();
+  std::vector<double> sx, sy;
   for (std::size_t m = 0; m < n; m += stride) sx.push_back(pts[m].x()), sy.push_back(pts[m].y());
   std::optional<Eigen::Vector3d> best;
   std::size_t best_score = 0;
@@ -335,6 +334,8 @@ std::optional<SectionFit> fit_circle_ransac(const std::vector<Eigen::Vector2d>& 
   if (min_fraction > 0.0 && min_fraction < 1.0) {
     // A circle that holds less than min_fraction of the points before its refinement is of no use to
     // the caller either: the refinement (10 passes over every point) is skipped.
+    std::vector<double> ax(n), ay(n);
+    for (std::size_t m = 0; m < n; ++m) ax[m] = pts[m].x(), ay[m] = pts[m].y();
     const std::size_t in = detail::count_ring_inliers(ax, ay, 0, n, (*best)(0), (*best)(1), (*best)(2), threshold);
     if (double(in) < min_fraction * double(n)) return std::nullopt;
   }

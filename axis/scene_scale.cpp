@@ -60,9 +60,6 @@ std::vector<double> nearest_distances(const PointCloud& cloud, const std::vector
     std::vector<std::uint32_t> next(start.begin(), start.end() - 1);
     for (std::size_t i = 0; i < n; ++i) order[next[cell[i]]++] = std::uint32_t(i);
   }
-  // The points themselves in cell order, so a cell's points are read from one run of memory.
-  std::vector<Eigen::Vector3f> sorted(n);
-  for (std::size_t m = 0; m < n; ++m) sorted[m] = cloud.points[order[m]];
   // The samples side by side; one still unsure after the grid's shells is answered afterwards.
   std::vector<double> out(samples.size(), -1.0);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, samples.size(), 256), [&](const auto& range) {
@@ -80,7 +77,8 @@ std::vector<double> nearest_distances(const PointCloud& cloud, const std::vector
         if (gap.matrix().squaredNorm() >= best2) return;
         const std::size_t k = index_of(at);
         for (std::uint32_t m = start[k]; m < start[k + 1]; ++m)
-          if (order[m] != i) best2 = std::min(best2, (sorted[m].cast<double>() - q).squaredNorm());
+          if (order[m] != i)
+            best2 = std::min(best2, (cloud.points[order[m]].cast<double>() - q).squaredNorm());
       };
       // Cube shells of Chebyshev radius R around the sample's cell: after shell R every point within R h
       // of the sample has been seen (it lies at most R cells away on each axis). A sample still unsure
