@@ -267,8 +267,9 @@ SlideRegistrationResult register_slide(const PointCloud& base, const AxisResult&
     const std::size_t n_hyp = result.hypotheses.size();
     std::vector<Eigen::Isometry3d> polished(n_hyp);
     std::vector<PlaneFitSums> sums(n_hyp);
-    // The polish in two halves: a hypothesis whose fit to the polish's planes after the first half lies
-    // more than polish_prune below the best is polished no further and not scored (see polish_prune).
+    // The polish in two parts: a hypothesis whose fit to the polish's planes after the first
+    // polish_prune_after steps lies more than polish_prune below the best is polished no further and not
+    // scored (see polish_prune).
     const int steps = config.polish_iterations;
     const int first_half = config.polish_prune_after > 0 ? std::min(config.polish_prune_after, steps)
                                                          : (steps >= 2 ? steps / 2 : steps);
