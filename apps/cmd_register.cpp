@@ -172,13 +172,41 @@ Command add_register_command(CLI::App& root) {
                                   {"moved_m", (t.T_refined.translation() - t.T_init.translation()).norm()},
                                   {"failure", t.failure},
                                   {"time_ms", t.time_ms},
+                                  {"free_space", t.free_space},
+                                  {"source", t.source},
+                                  {"fit", t.point_fit},
+                                  {"score", t.score},
                                   {"transform_init", matrix_json(t.T_init)},
                                   {"transform", matrix_json(t.T_refined)}});
+              // Every verified hypothesis, as a mapper needs them to decide with more scans.
+              json hyps = json::array();
+              for (std::size_t k = 0; k < r.trials.size(); ++k) {
+                const FusionTrial& t = r.trials[k];
+                if (!t.failure.empty()) continue;
+                hyps.push_back({{"source", t.source},
+                                {"transform", matrix_json(t.T_refined)},
+                                {"fit", t.point_fit},
+                                {"free_space", t.free_space},
+                                {"score", t.score},
+                                {"chosen", k == r.hypothesis_chosen},
+                                {"runner_up", r.runner_up && *r.runner_up == k}});
+              }
+              out["hypotheses"] = hyps;
+              out["free_space"] = r.free_space >= 0 ? json(r.free_space) : json(nullptr);
               out["verification"] = {{"quality", r.verification_quality},
                                      {"hypotheses_tried", r.hypotheses_tried},
                                      {"hypothesis_chosen", r.hypothesis_chosen},
                                      {"prior_chosen", r.prior_chosen},
                                      {"trials", trials}};
+            }
+            if (method == PairMethod::Icp && config.verify_icp) {
+              out["verification"] = {{"quality", r.verification_quality}};
+              out["free_space"] = r.free_space >= 0 ? json(r.free_space) : json(nullptr);
+              out["hypotheses"] = json::array({{{"source", init ? "prior" : "identity"},
+                                                {"transform", matrix_json(r.T_base_new)},
+                                                {"fit", r.verification_quality},
+                                                {"free_space", r.free_space},
+                                                {"chosen", true}}});
             }
             if (r.refine) {
               const auto& f = *r.refine;
@@ -240,6 +268,7 @@ Command add_register_command(CLI::App& root) {
                         << (r.message.empty() ? "" : ": " + r.message) << ")\n";
               return kExitBadInput;
             }
+            if (r.status == "ambiguous") return kExitAmbiguous;
             return kExitOk;
           }};
 }

@@ -18,6 +18,8 @@ struct Command {
 constexpr int kExitOk = 0;
 constexpr int kExitBadInput = 1;
 constexpr int kExitUsage = 2;
+/// A registration the data do not decide: the answer and its alternatives are printed (status "ambiguous").
+constexpr int kExitAmbiguous = 3;
 
 Command add_info_command(CLI::App& root);
 Command add_convert_command(CLI::App& root);

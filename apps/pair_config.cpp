@@ -165,6 +165,12 @@ const std::map<std::string, Entry>& entries() {
       SM_NUM("fusion.confident_fit", fusion.confident_fit),
       SM_ENUM("fusion.verification.weighting", fusion.verification.weighting, kFitWeighting),
       SM_BOOL("fusion.verification.sparse_base_hits", fusion.verification.sparse_base_hits),
+      SM_NUM("fusion.free_space_weight", fusion.free_space_weight),
+      SM_BOOL("fusion.identity_hypothesis", fusion.identity_hypothesis),
+      SM_NUM("fusion.ambiguity_margin", fusion.ambiguity_margin),
+      SM_NUM("fusion.distinct_translation_m", fusion.distinct_translation_m),
+      SM_NUM("fusion.distinct_rotation_deg", fusion.distinct_rotation_deg),
+      SM_NUM("fusion.free_space.margin_m", fusion.free_space.margin_m),
       SM_NUM("degeneracy.weak_ratio", fusion.degeneracy.weak_ratio),
   };
   return table;

@@ -138,4 +138,50 @@ std::vector<Neighbor> KnnIndex::radius(const Eigen::Vector3d& query, double radi
   return out;
 }
 
+namespace {
+struct FeaturesAdaptor {
+  const float* data;
+  std::size_t count, dim;
+  std::size_t kdtree_get_point_count() const { return count; }
+  float kdtree_get_pt(std::size_t i, std::size_t d) const { return data[i * dim + d]; }
+  template <class BBox>
+  bool kdtree_get_bbox(BBox&) const {
+    return false;
+  }
+};
+// L2_Adaptor (not _Simple): it stops summing a candidate's 33 bins once it exceeds the current worst.
+using FeatureMetric = nanoflann::L2_Adaptor<float, FeaturesAdaptor>;
+using FeatureTree = nanoflann::KDTreeSingleIndexAdaptor<FeatureMetric, FeaturesAdaptor, -1, std::size_t>;
+}  // namespace
+
+struct FeatureIndex::Impl {
+  FeaturesAdaptor adaptor;
+  FeatureTree tree;
+  Impl(const float* data, std::size_t count, std::size_t dim, int leaf)
+      : adaptor{data, count, dim},
+        tree(static_cast<int>(dim), adaptor,
+             nanoflann::KDTreeSingleIndexAdaptorParams(static_cast<std::size_t>(leaf))) {
+    tree.buildIndex();
+  }
+};
+
+FeatureIndex::FeatureIndex(const float* data, std::size_t count, std::size_t dim, int leaf_size) {
+  if (leaf_size < 1) throw Error("FeatureIndex", "leaf_size must be >= 1");
+  if (dim < 1) throw Error("FeatureIndex", "dim must be >= 1");
+  if (count > 0 && data == nullptr) throw Error("FeatureIndex", "no data");
+  impl_ = std::make_unique<Impl>(data, count, dim, leaf_size);
+}
+FeatureIndex::~FeatureIndex() = default;
+
+std::size_t FeatureIndex::size() const { return impl_->adaptor.count; }
+std::size_t FeatureIndex::dim() const { return impl_->adaptor.dim; }
+
+Neighbor FeatureIndex::nearest(const float* query) const {
+  if (size() == 0) throw Error("FeatureIndex", "nearest() on an empty index");
+  std::size_t i = 0;
+  float d2 = 0;
+  impl_->tree.knnSearch(query, 1, &i, &d2);
+  return {i, static_cast<double>(d2)};
+}
+
 }  // namespace slidemap

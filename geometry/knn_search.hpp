@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
-/// Nearest-neighbour search over a point cloud (nanoflann kd-tree behind this one header).
+/// Nearest-neighbour search over a point cloud, and among feature vectors (nanoflann kd-trees behind
+/// this one header).
 /// The index keeps a reference to the points: the cloud must outlive it and must not change.
 #include <Eigen/Core>
 #include <cstddef>
@@ -42,6 +43,29 @@ class KnnIndex {
   std::optional<Neighbor> nearest_within(const Eigen::Vector3d& query, double max_distance_m, std::size_t hint) const;
   /// All points within `radius_m` (inclusive), sorted by distance.
   std::vector<Neighbor> radius(const Eigen::Vector3d& query, double radius_m) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Nearest-neighbour search among `count` feature vectors of `dim` floats each (row-major, vector i at
+/// data[i * dim]), by Euclidean distance: descriptor matching (FPFH's 33 bins). Keeps a pointer to the
+/// data, which must outlive the index and must not change.
+class FeatureIndex {
+ public:
+  /// `leaf_size`: 4 to 128 matched 2,000 FPFH keypoints against as many alike (within the noise of a
+  /// shared two-core machine).
+  FeatureIndex(const float* data, std::size_t count, std::size_t dim, int leaf_size = 16);
+  ~FeatureIndex();
+  FeatureIndex(const FeatureIndex&) = delete;
+  FeatureIndex& operator=(const FeatureIndex&) = delete;
+
+  std::size_t size() const;
+  std::size_t dim() const;
+  /// The nearest vector to `query` (`dim` floats); squared_distance_m2 holds the squared feature
+  /// distance. The index must be non-empty.
+  Neighbor nearest(const float* query) const;
 
  private:
   struct Impl;

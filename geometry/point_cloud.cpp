@@ -46,6 +46,7 @@ Eigen::Matrix3d covariance(const PointCloud& cloud, const Eigen::Vector3d& mean)
 
 PointCloud select(const PointCloud& cloud, const std::vector<std::size_t>& indices) {
   PointCloud out;
+  out.sensor_origin = cloud.sensor_origin;
   out.reserve(indices.size(), cloud.has_intensity());
   for (std::size_t i : indices) {
     out.points.push_back(cloud.points.at(i));

@@ -14,6 +14,9 @@ namespace slidemap {
 struct PointCloud {
   std::vector<Eigen::Vector3f> points;  ///< metres
   std::vector<float> intensity;         ///< empty, or one value per point (sensor units)
+  /// Where the sensor was, in the points' frame (m): the origin of every ray. The scan frame's origin
+  /// unless the file says otherwise (PCD VIEWPOINT). Kept by the filters that derive a cloud.
+  Eigen::Vector3f sensor_origin = Eigen::Vector3f::Zero();
 
   std::size_t size() const noexcept { return points.size(); }
   bool empty() const noexcept { return points.empty(); }

@@ -21,6 +21,7 @@ template <typename Key>
 PointCloud downsample_keyed(const PointCloud& cloud, const VoxelGridConfig& config, double size,
                             const Eigen::Vector3d& lo, const Eigen::Vector3d& span) {
   PointCloud out;
+  out.sensor_origin = cloud.sensor_origin;
   const Key ny = static_cast<Key>(span.y()) + 1, nz = static_cast<Key>(span.z()) + 1;
   // Keys in mixed radix (lexicographic in x, y, z like the 21-bit packing), sorted by a stable LSD radix
   // sort on the bits the span needs: the same order as sorting (key, index) pairs, 3-5x faster.
@@ -102,6 +103,7 @@ PointCloud voxel_downsample(const PointCloud& cloud, const VoxelGridConfig& conf
     throw Error("voxel grid", "voxel size must be a positive number of metres, got " + std::to_string(size));
   cloud.check_consistent();
   PointCloud out;
+  out.sensor_origin = cloud.sensor_origin;
   if (cloud.empty()) return out;
 
   // Integer voxel coordinates relative to the smallest one, packed 21 bits per axis into one key.

@@ -7,7 +7,9 @@ add_library(slidemap_registration
   slide_registration.cpp
   ndt.cpp
   verification.cpp
+  free_space.cpp
   fusion.cpp
   register_pair.cpp
+  feature_hypotheses.cpp
 )
 target_link_libraries(slidemap_registration PUBLIC slidemap_geometry slidemap_axis TBB::tbb)

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <optional>
 #include <tuple>
 
@@ -17,6 +18,8 @@
 #include <Eigen/Eigenvalues>
 #include "geometry/transform.hpp"
 #include "geometry/voxel_grid.hpp"
+#include "registration/feature_hypotheses.hpp"
+#include "registration/free_space.hpp"
 #include "registration/verification.hpp"
 
 namespace slidemap {
@@ -65,6 +68,17 @@ std::pair<double, double> overlap_fit(const KnnIndex& index, const PointCloud& c
           cloud_new.empty() ? 0.0 : double(used) / double(cloud_new.size())};
 }
 
+/// A length scale for a scan with no tunnel radius (a room, an outdoor scan): half the median range of
+/// its points from the sensor.
+double scene_radius(const PointCloud& cloud) {
+  std::vector<float> r;
+  const std::size_t step = std::max<std::size_t>(1, cloud.size() / 2000);
+  for (std::size_t i = 0; i < cloud.size(); i += step) r.push_back((cloud.points[i] - cloud.sensor_origin).norm());
+  if (r.empty()) return 1.0;
+  std::nth_element(r.begin(), r.begin() + r.size() / 2, r.end());
+  return std::max(0.1, 0.5 * double(r[r.size() / 2]));
+}
+
 /// Fusion's refinement side, which needs the base's axis but not the slide answer: built while the
 /// slide images are matched when the tunnel radius is known.
 struct RefineSide {
@@ -76,6 +90,9 @@ struct RefineSide {
   std::optional<KnnIndex> ndt_index;    ///< NDT builds its own grid; this serves the overlap fit
   std::optional<SurfacePlanes> full_index;  ///< the full-resolution base, for the verification
   std::vector<Eigen::Vector3f> sample;  ///< about 4000 new points, for the verification
+  std::vector<Eigen::Vector3f> base_sample;  ///< about 4000 base points, for the free-space check
+  RangeImage base_image, new_image;          ///< each scan's free space, about its sensor
+  double free_margin = 0;                    ///< free-space margin (m)
 };
 
 void prepare_refinement(RefineSide& side, const PointCloud& base, const AxisResult& base_axis,
@@ -94,12 +111,49 @@ void prepare_refinement(RefineSide& side, const PointCloud& base, const AxisResu
   if (config.refine == RefineMethod::Icp && side.base_ds.size() >= 3) side.icp_target.emplace(side.base_ds, side.icp);
   else side.ndt_index.emplace(side.base_ds.points);
   side.fit_d = std::max(3.0 * side.voxel, 0.1 * radius);
-  side.full_index.emplace(base);
-  side.sample = verification_sample(cloud_new);
-  side.plane_c = verification_scale(spacing, surface_noise(*side.full_index), side.voxel);
+  tbb::parallel_invoke(
+      [&] {
+        side.full_index.emplace(base);
+        side.sample = verification_sample(cloud_new);
+        side.plane_c = verification_scale(spacing, surface_noise(*side.full_index), side.voxel);
+      },
+      [&] {
+        side.base_image = RangeImage(base);
+        side.new_image = RangeImage(cloud_new);
+        side.base_sample = verification_sample(base);
+      });
+  side.free_margin = config.free_space.margin_m > 0 ? config.free_space.margin_m : 3.0 * side.plane_c;
 }
 
 }  // namespace
+
+bool distinct_alignments(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, const FusionConfig& config) {
+  const PoseError e = pose_error(a, b);
+  return e.translation_m > config.distinct_translation_m || e.rotation_rad > config.distinct_rotation_deg * M_PI / 180.0;
+}
+
+void flag_ambiguity(FusionResult& result, const FusionConfig& config) {
+  result.runner_up.reset();
+  if (result.trials.empty() || result.hypothesis_chosen >= result.trials.size()) return;
+  const FusionTrial& chosen = result.trials[result.hypothesis_chosen];
+  for (std::size_t k = 0; k < result.trials.size(); ++k) {
+    const FusionTrial& t = result.trials[k];
+    if (k == result.hypothesis_chosen || !t.failure.empty() || t.score < 0) continue;
+    if (!distinct_alignments(t.T_refined, result.T_base_new, config)) continue;
+    if (!result.runner_up || t.score > result.trials[*result.runner_up].score) result.runner_up = k;
+  }
+  if (!result.runner_up || result.status != "ok") return;
+  const FusionTrial& r = result.trials[*result.runner_up];
+  if (r.score < chosen.score - config.ambiguity_margin) return;
+  const PoseError e = pose_error(r.T_refined, result.T_base_new);
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "another alignment %.2f m and %.1f deg away verifies about as well (score %.3f against %.3f, "
+                "within %.3f): the data do not decide between them",
+                e.translation_m, e.rotation_rad * 180.0 / M_PI, r.score, chosen.score, config.ambiguity_margin);
+  result.status = "ambiguous";
+  result.message = buf;
+}
 
 IcpResult refine_registration(const PointCloud& base, const PointCloud& cloud_new, const Eigen::Isometry3d& T_init,
                               RefineMethod method, const IcpConfig& icp, const NdtConfig& ndt) {
@@ -124,26 +178,43 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   RefineSide side;
   const bool radius_known = base_axis.tunnel_radius_m > 0;
   auto run_slide = [&] { result.slide = register_slide(base, base_axis, cloud_new, new_axis, slide_config); };
+  // The feature source runs beside the slide images on the same thinned clouds.
+  FeatureHypothesesResult features;
+  auto run_features = [&] {
+    if (config.feature_hypotheses && base.size() >= 3 && cloud_new.size() >= 3) features = feature_hypotheses(base, cloud_new, config.features);
+  };
   if (radius_known)
-    tbb::parallel_invoke(run_slide, [&] {
+    tbb::parallel_invoke(run_slide, run_features, [&] {
       prepare_refinement(side, base, base_axis, cloud_new, config, base_axis.tunnel_radius_m);
     });
   else
-    run_slide();
+    tbb::parallel_invoke(run_slide, run_features);
+  result.features_status = config.feature_hypotheses ? features.status : "off";
+  result.features_ms = features.time_ms;
   result.T_base_new_slide = result.slide.T_base_new;
   result.T_base_new = result.slide.T_base_new;
-  if (!result.slide.registered()) {
+  // Without a slide answer (no axis: a room, an outdoor scan; no overlap of the image sequences) the
+  // other sources still give hypotheses, refined on the whole scans and judged alike.
+  const bool slide_ok = result.slide.registered();
+  const bool other_seeds = !features.hypotheses.empty() || !priors.empty() || config.identity_hypothesis;
+  if (!slide_ok && !(config.without_slide && other_seeds)) {
     result.status = status_name(result.slide.status);
     result.message = result.slide.message;
     result.total_ms = ms_since(t0);
     return result;
   }
+  result.answered = true;
   const auto t_refine = std::chrono::steady_clock::now();
-  const double radius = base_axis.tunnel_radius_m > 0 ? base_axis.tunnel_radius_m : result.slide.max_radius_m / 2.5;
-  const Eigen::Vector3d axis_dir = base_axis.axis.points().back() - base_axis.axis.points().front();
-  result.base_axis_direction = axis_dir.norm() > 0 ? axis_dir.normalized() : Eigen::Vector3d::UnitX();
-
-  if (!radius_known) prepare_refinement(side, base, base_axis, cloud_new, config, radius);
+  const double radius = base_axis.tunnel_radius_m > 0   ? base_axis.tunnel_radius_m
+                        : result.slide.max_radius_m > 0 ? result.slide.max_radius_m / 2.5
+                                                        : scene_radius(base);
+  if (slide_ok) {
+    const Eigen::Vector3d axis_dir = base_axis.axis.points().back() - base_axis.axis.points().front();
+    result.base_axis_direction = axis_dir.norm() > 0 ? axis_dir.normalized() : Eigen::Vector3d::UnitX();
+  }
+  FusionConfig refine_config = config;
+  if (!slide_ok) refine_config.overlap = OverlapMode::None;  // no axis frame to cut the overlap in
+  if (!radius_known) prepare_refinement(side, base, base_axis, cloud_new, refine_config, radius);
   const PointCloud &base_ds = side.base_ds, &new_ds = side.new_ds;
   const IcpConfig& icp = side.icp;
   const NdtConfig& ndt = side.ndt;
@@ -168,6 +239,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     std::size_t overlap_base = 0, overlap_new = 0;
     double rmse_init = 0, share_init = 0, rmse = 0, share = 0, quality = -1, quality_init = -1;
     double point_fit = -1, point_fit_init = -1;  ///< per point (-1: not computed)
+    FreeSpaceScore free_space;                   ///< of the refined alignment
     std::string failure;
     double time_ms = 0.0;
   };
@@ -180,7 +252,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     for (const auto& p : new_ds.points) xn.push_back(R_norm * (T_init * p.cast<double>()));
     PointCloud base_ov, new_ov;
     std::vector<std::uint8_t> base_mask;  // the base's overlap as a mask over base_ds (ICP)
-    if (config.overlap == OverlapMode::None || yb.empty() || xn.empty()) {
+    if (refine_config.overlap == OverlapMode::None || yb.empty() || xn.empty()) {
       if (!icp_target) base_ov = base_ds;
       new_ov = new_ds;
       t.overlap_base = base_ds.size();
@@ -225,6 +297,10 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
           const PlaneFitScores s = verify(t.refine.T_base_new);
           t.quality = s.selection;
           t.point_fit = s.per_point;
+        },
+        [&] {
+          t.free_space = free_space_score(side.base_image, side.base_sample, side.new_image, sample,
+                                          t.refine.T_base_new, side.free_margin);
         });
     return t;
   };
@@ -273,10 +349,19 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     return !turns_around(expected_inv * result.slide.hypotheses[o.second].T_base_new, gravity);
   });
   std::vector<std::pair<Eigen::Isometry3d, std::optional<double>>> seeds;
-  for (const auto& T : priors) seeds.emplace_back(T, std::nullopt);
-  for (const auto& [neg_q, k] : order)  // a polished screening score is not the seed's own
+  std::vector<const char*> sources;  // where each seed came from
+  for (const auto& T : priors) seeds.emplace_back(T, std::nullopt), sources.push_back("prior");
+  for (const auto& [neg_q, k] : order) {  // a polished screening score is not the seed's own
     seeds.emplace_back(result.slide.hypotheses[k].T_base_new, polish ? std::nullopt : std::optional<double>(-neg_q));
-  if (seeds.size() == n_priors) seeds.emplace_back(result.T_base_new_slide, std::nullopt);
+    sources.push_back("slide");
+  }
+  if (slide_ok && seeds.size() == n_priors)
+    seeds.emplace_back(result.T_base_new_slide, std::nullopt), sources.push_back("slide");
+  for (const FeatureHypothesis& h : features.hypotheses)
+    seeds.emplace_back(h.T_base_new, std::nullopt), sources.push_back("features");
+  // ICP from no motion, last: it must verify clearly better than every other source to be chosen.
+  if (config.identity_hypothesis && priors.empty())
+    seeds.emplace_back(Eigen::Isometry3d::Identity(), std::nullopt), sources.push_back("identity");
   // Keep the slide answer when the refinement diverged or fits worse; a refinement that moved far
   // from the slide answer is kept only if it verifies better than it.
   const double max_move = config.max_correction_m > 0 ? config.max_correction_m : 2.0 * radius;
@@ -328,11 +413,16 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   auto refine_seeds = [&](std::size_t from, std::size_t to) {
     tbb::parallel_for(from, to, std::size_t{1}, [&](std::size_t k) { trials[k] = run(seeds[k].first, seeds[k].second); });
   };
+  // The judge: the surface fit less the free-space violations (both in [0, 1]); a failed trial -1.
+  auto judge_score = [&](const Trial& t) {
+    if (!t.failure.empty() || t.quality < 0) return -1.0;
+    return t.quality - config.free_space_weight * t.free_space.violation;
+  };
   // A later hypothesis must verify clearly better (kClearlyBetterFit): trials that reach the same
   // alignment keep the order of the seeds.
   auto choose = [&](std::size_t n) {
     std::vector<double> qualities;
-    for (std::size_t k = 0; k < n; ++k) qualities.push_back(trials[k].quality);
+    for (std::size_t k = 0; k < n; ++k) qualities.push_back(judge_score(trials[k]));
     return choose_clearly_better(qualities);
   };
   std::size_t tried = config.refine_in_doubt_only ? std::min(seeds.size(), n_priors + 1) : seeds.size();
@@ -350,7 +440,8 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   result.hypotheses_tried = trials.size();
   for (const Trial& tr : trials)
     result.trials.push_back({tr.T_init, tr.refine.T_base_new, tr.share_init, tr.rmse_init, tr.share, tr.rmse,
-                             tr.quality_init, tr.quality, tr.refine.converged, tr.failure, tr.time_ms});
+                             tr.quality_init, tr.quality, tr.refine.converged, tr.failure, tr.time_ms,
+                             tr.free_space.violation, tr.point_fit, judge_score(tr), sources[result.trials.size()]});
   result.hypothesis_chosen = best;
   result.prior_chosen = best < n_priors;
   Trial& t = trials[best];
@@ -385,6 +476,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // lower on correct pairs (far, grazing points weigh most) and is comparable only between hypotheses
   // of one pair; min_fit, the warnings and the mapper's trust are calibrated on the per-point share.
   result.verification_quality = result.refinement_accepted ? q_refined : q_seed;
+  flag_ambiguity(result, config);
   if (result.degeneracy.degenerate_along_axis && result.message.empty())
     result.message = "the refinement did not constrain translation along the axis: it rests on the slide image match";
   result.refine_ms = ms_since(t_refine);

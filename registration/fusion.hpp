@@ -4,11 +4,14 @@
 /// ICP (or 3D-NDT) on the overlapping region only; the refinement fixes the axis errors and handles
 /// intersections. The slide image answer is kept when the refinement fails or fits the overlap worse.
 #include <Eigen/Geometry>
+#include <optional>
 #include <string>
 
 #include "axis/axis_result.hpp"
 #include "geometry/point_cloud.hpp"
 #include "registration/degeneracy.hpp"
+#include "registration/feature_hypotheses.hpp"
+#include "registration/free_space.hpp"
 #include "registration/icp.hpp"
 #include "registration/ndt.hpp"
 #include "registration/slide_registration.hpp"
@@ -75,6 +78,26 @@ struct FusionConfig {
   /// hypothesis refined, measured at 080d52b with the thesis's point error): hall 18 -> 19 of 22 under
   /// 10 cm (pair 16 -> 17, 4.3 m -> 2 mm; mean 70.5 -> 51.1 cm), tunnel 21 and mine 20 unchanged.
   PlaneFitOptions verification{FitWeighting::Area, true};
+  /// Free-space verification (registration/free_space.hpp): each refined hypothesis is judged by its
+  /// surface fit less `free_space_weight` x its free-space violation (the share of either scan's points
+  /// the alignment puts in front of what the other scan saw, mean of both ways).
+  FreeSpaceConfig free_space;
+  double free_space_weight = 1.0;
+  /// Also refine and judge ICP from no motion (when no prior is given), after every other seed.
+  bool identity_hypothesis = true;
+  /// Feature-based hypotheses (FPFH + RANSAC, registration/feature_hypotheses.hpp), computed beside the
+  /// slide images and refined and judged after the slide seeds.
+  bool feature_hypotheses = true;
+  FeatureHypothesesConfig features;
+  /// When the slide images give no answer (no axis, no overlap of the image sequences), refine and
+  /// judge the other sources' seeds on the whole scans instead of giving up.
+  bool without_slide = true;
+  /// Honest status: when a refined hypothesis distinct from the answer (more than
+  /// `distinct_translation_m` or `distinct_rotation_deg` away) scores within `ambiguity_margin` of it,
+  /// the status is "ambiguous" and the trials list both.
+  double ambiguity_margin = 0.02;
+  double distinct_translation_m = 0.5;
+  double distinct_rotation_deg = 5.0;
   DegeneracyConfig degeneracy;
 };
 
@@ -88,6 +111,10 @@ struct FusionTrial {
   bool converged = false;
   std::string failure;
   double time_ms = 0.0;  ///< overlap, refinement and verification of this hypothesis
+  double free_space = -1;  ///< free-space violation of the refined alignment, [0, 1] (-1: not computed)
+  double point_fit = -1;   ///< the refined alignment's fit per point, [0, 1] (-1: not computed)
+  double score = -1;       ///< the judge's score: quality - free_space_weight x free_space (-1: failed)
+  std::string source;      ///< "prior", "slide", "identity" or "features"
 };
 
 struct FusionResult {
@@ -106,13 +133,18 @@ struct FusionResult {
   std::size_t hypothesis_chosen = 0;  ///< index into `trials` of the one kept
   bool prior_chosen = false;          ///< the kept hypothesis is one of the priors
   std::vector<FusionTrial> trials;
+  /// The best-scoring trial distinct from the answer (FusionConfig::distinct_*), if any.
+  std::optional<std::size_t> runner_up;
   /// The answer's point-to-plane verification score per point (FitWeighting::Points), in [0, 1]: the
   /// share of the new scan that fits. The trials' qualities are the selection scores
   /// (FusionConfig::verification), comparable only within the pair.
   double verification_quality = 0.0;
   double overlap_rmse_slide_m = 0.0, overlap_rmse_refined_m = 0.0;  ///< fit of the overlap before/after
   double refine_ms = 0.0, total_ms = 0.0;
-  bool registered() const { return slide.registered(); }
+  bool answered = false;            ///< some hypothesis was refined and judged (with or without the slide's)
+  std::string features_status;      ///< the feature source's status ("off" when disabled)
+  double features_ms = 0.0;         ///< the feature source's time (beside the slide images)
+  bool registered() const { return answered; }
 };
 
 /// `priors` are further initial guesses (odometry, a mapping prediction) refined and verified on the
@@ -121,6 +153,13 @@ struct FusionResult {
 FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis, const PointCloud& cloud_new,
                              const AxisResult& new_axis, const FusionConfig& config = {},
                              const std::vector<Eigen::Isometry3d>& priors = {});
+
+/// Whether two alignments differ by more than the config's distinct_translation_m or distinct_rotation_deg.
+bool distinct_alignments(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, const FusionConfig& config);
+
+/// Sets `result.runner_up` and, when it scores within config.ambiguity_margin of the chosen trial and
+/// the status is "ok", the status "ambiguous" with a message naming both.
+void flag_ambiguity(FusionResult& result, const FusionConfig& config);
 
 /// Refines `T_base_new_init` with ICP or NDT on the given clouds (no overlap isolation), the shared
 /// final step of `register_fusion` and of `slidemap register --method icp`.

@@ -12,6 +12,7 @@
 #include "geometry/stopwatch.hpp"
 #include "geometry/knn_search.hpp"
 #include "geometry/voxel_grid.hpp"
+#include "registration/free_space.hpp"
 #include "registration/verification.hpp"
 
 namespace slidemap {
@@ -39,6 +40,14 @@ void refuse_poor_fit(PairResult& r, double q, double min_fit, std::string messag
   r.message = std::move(message) + "; the transform is the best found, not trusted";
 }
 
+/// Marks `r` refused for its free-space violation (status free_space_conflict, the transform kept).
+void refuse_free_space(PairResult& r) {
+  r.registered = false;
+  r.status = "free_space_conflict";
+  r.message = "the answer puts " + std::to_string(static_cast<int>(std::lround(100 * r.free_space))) +
+              "% of the points into space the other scan saw through; the transform is the best found, not trusted";
+}
+
 /// The thinned scan, or nothing when thinning is off or merges no points.
 std::optional<PointCloud> thinned(const PointCloud& cloud, const PairConfig& config) {
   double v = config.thin_voxel_m;
@@ -48,6 +57,44 @@ std::optional<PointCloud> thinned(const PointCloud& cloud, const PairConfig& con
   if (thin.size() == cloud.size()) return std::nullopt;
   return thin;
 }
+
+/// The yardsticks of an answer at full resolution, built on first use: the new scan's point-to-plane
+/// fit to the base (per point, as fusion reports it) and both scans' free-space violations.
+class AnswerCheck {
+ public:
+  /// `voxel_m` bounds the residual scale from above (verification_scale).
+  AnswerCheck(const PointCloud& base, const PointCloud& cloud_new, double spacing_m, double voxel_m)
+      : base_(base), new_(cloud_new), spacing_(spacing_m), voxel_(voxel_m) {}
+  double fit(const Eigen::Isometry3d& T) {
+    build();
+    return plane_fit_quality(*index_, sample_, T, c_);
+  }
+  double free_space(const Eigen::Isometry3d& T) {
+    build();
+    return free_space_score(base_image_, base_sample_, new_image_, sample_, T, 3.0 * c_).violation;
+  }
+
+ private:
+  void build() {
+    if (index_) return;
+    tbb::parallel_invoke(
+        [&] {
+          index_.emplace(base_);
+          sample_ = verification_sample(new_);
+          c_ = verification_scale(spacing_, surface_noise(*index_), voxel_);
+        },
+        [&] {
+          base_image_ = RangeImage(base_);
+          new_image_ = RangeImage(new_);
+          base_sample_ = verification_sample(base_);
+        });
+  }
+  const PointCloud &base_, &new_;
+  double spacing_, voxel_, c_ = 0;
+  std::optional<SurfacePlanes> index_;
+  std::vector<Eigen::Vector3f> sample_, base_sample_;
+  RangeImage base_image_, new_image_;
+};
 
 AxisResult detect_thinned_axis(const PointCloud& thinned, const PairConfig& config) {
   AxisConfig axis = config.axis;
@@ -86,6 +133,28 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
     r.registered = icp.status != "too_few_correspondences";
     r.status = icp.converged ? "ok" : icp.status;
     r.degeneracy = analyze_degeneracy(icp.hessian, Eigen::Vector3d::Zero(), config.fusion.degeneracy);
+    if (r.registered && config.verify_icp) {
+      // Verified as fusion's answers are: a local minimum metres off fits the walls of a tunnel but
+      // not their texture, and puts points into space the other scan saw through.
+      const PointCloud& bt = config.thin ? thin_scan(base_in, config) : base_in;
+      const PointCloud& nt = config.thin ? thin_scan(new_in, config) : new_in;
+      AnswerCheck check(bt, nt, median_point_spacing(bt), voxel);
+      r.verification_quality = check.fit(r.T_base_new);
+      r.free_space = check.free_space(r.T_base_new);
+      if (!icp.converged) {
+        r.registered = false;
+        r.message = "ICP stopped at its iteration cap (" + icp.status + ") without converging";
+      } else if (r.verification_quality < config.min_fit) {
+        refuse_poor_fit(r, r.verification_quality, config.min_fit,
+                        "only {fit} fits the base after ICP (verification quality below {limit})");
+      } else if (r.free_space > config.max_free_space) {
+        refuse_free_space(r);
+      } else if (r.degeneracy->weak_direction != "none") {
+        r.status = "ambiguous";
+        r.message = "ICP left a direction unconstrained (" + r.degeneracy->weak_direction +
+                    "): the answer may have slid along it";
+      }
+    }
     r.refine = std::move(icp);
     r.total_ms = ms_since(t0);
     return r;
@@ -153,6 +222,8 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
       r.hypothesis_chosen = f.hypothesis_chosen;
       r.prior_chosen = f.prior_chosen;
       r.trials = f.trials;
+      r.runner_up = f.runner_up;
+      r.free_space = f.hypothesis_chosen < f.trials.size() ? f.trials[f.hypothesis_chosen].free_space : -1.0;
       r.refine_ms = f.refine_ms;
       if (f.refine.iterations > 0) {
         r.refine = f.refine;
@@ -160,74 +231,75 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
       }
       r.slide = std::move(f.slide);
     };
-    take(register_fusion(base, r.base_axis, cloud_new, r.new_axis, fc, priors));
-    if (!r.registered) {
-      // Not a tunnel (no axis) or no usable overlap of the image sequences: what a user of PCL or
-      // Open3D would still expect is a local answer, so fall back to ICP from the initial guess (or
-      // identity), and say so in the status.
-      const std::string why = r.status + (r.message.empty() ? "" : ": " + r.message);
-      // On fusion's refinement grid when the scan's size is known (a full-resolution ICP from identity
-      // took 5-10 s on the simulated mine's 150k-point scans).
-      PairConfig icp_config = config;
-      if (icp_config.icp_voxel_m <= 0 && r.base_axis.tunnel_radius_m > 0)
-        icp_config.icp_voxel_m = refinement_voxel(r.base_axis.point_spacing_m, r.base_axis.tunnel_radius_m);
-      PairResult icp = register_pair(base_in, new_in, PairMethod::Icp, icp_config, init);
-      // A scan the axis assessment rejected (too few closed cross-sections: a drift with side openings,
-      // a short view) still has its centreline; fusion on it is one more answer, and the full-resolution
-      // fit chooses between it and the ICP fallback.
-      // The fit of an answer at full resolution, as the fusion verifies its hypotheses.
-      std::optional<SurfacePlanes> index;
-      std::vector<Eigen::Vector3f> sample;
-      double c = 0.0;
-      auto fit_of = [&](const Eigen::Isometry3d& T) {
-        if (!index) {
-          index.emplace(base);
-          sample = verification_sample(cloud_new);
-          const double spacing = r.base_axis.point_spacing_m;
-          const double radius = r.base_axis.tunnel_radius_m > 0 ? r.base_axis.tunnel_radius_m : 1.0;
-          c = verification_scale(spacing, surface_noise(*index), refinement_voxel(spacing, radius));
-        }
-        return plane_fit_quality(*index, sample, T, c);
-      };
-      const double q_icp = icp.registered && !base.empty() && !cloud_new.empty() ? fit_of(icp.T_base_new) : 0.0;
-      const bool weak = r.status == "no_axis" && config.weak_axis_fallback && r.base_axis.axis.size() >= 2 &&
-                        r.new_axis.axis.size() >= 2;
-      bool weak_taken = false;
-      if (weak) {
-        AxisResult b = r.base_axis, n = r.new_axis;
-        b.status = n.status = AxisStatus::ok;
-        FusionResult f = register_fusion(base, b, cloud_new, n, fc, priors);
-        if (f.registered()) {
-          const double q_fusion = fit_of(f.T_base_new);
-          if (q_fusion > q_icp) {
-            take(std::move(f));
-            r.verification_quality = q_fusion;
-            r.message = "an axis was rejected (" + why + "); fusion on it fitted better than ICP (" +
-                        std::to_string(q_fusion) + " against " + std::to_string(q_icp) + ")";
-            r.status = "weak_axis";
-            refusal = r.message + ", but it fits only {fit} (verification quality below {limit})";
-            weak_taken = true;
-          }
-        }
-      }
-      if (!weak_taken) {
-        r.T_base_new = icp.T_base_new;
-        r.registered = icp.registered;
-        r.verification_quality = q_icp;
+    FusionResult first = register_fusion(base, r.base_axis, cloud_new, r.new_axis, fc, priors);
+    const bool slide_failed = !first.slide.registered();
+    const SlideStatus slide_status = first.slide.status;
+    const std::string why =
+        std::string(status_name(first.slide.status)) + (first.slide.message.empty() ? "" : ": " + first.slide.message);
+    take(std::move(first));
+    if (!slide_failed) {
+      refusal = "only {fit} fits the base after fusion (verification quality below {limit}): too little overlap, "
+                "or no alignment found";
+    } else {
+      // Not a tunnel (no axis) or no usable overlap of the image sequences. The other sources (features,
+      // the prior, ICP from no motion) answered on the whole scans; without any, fall back to ICP from
+      // the initial guess (or identity), as a user of PCL or Open3D would still expect a local answer.
+      const double spacing = r.base_axis.point_spacing_m;
+      AnswerCheck check(base, cloud_new, spacing,
+                        refinement_voxel(spacing, r.base_axis.tunnel_radius_m > 0 ? r.base_axis.tunnel_radius_m : 1.0));
+      std::optional<PairResult> icp;
+      if (r.registered) {
+        const std::string source = r.hypothesis_chosen < r.trials.size() ? r.trials[r.hypothesis_chosen].source : "";
+        r.message = "slide images failed (" + why + "); answered by the " + source + " hypothesis" +
+                    (r.message.empty() ? "" : "; " + r.message);
+        refusal = r.message + ", which fits only {fit} (verification quality below {limit})";
+      } else {
+        // On fusion's refinement grid when the scan's size is known (a full-resolution ICP from identity
+        // took 5-10 s on the simulated mine's 150k-point scans).
+        PairConfig icp_config = config;
+        if (icp_config.icp_voxel_m <= 0 && r.base_axis.tunnel_radius_m > 0)
+          icp_config.icp_voxel_m = refinement_voxel(r.base_axis.point_spacing_m, r.base_axis.tunnel_radius_m);
+        icp_config.verify_icp = false;  // judged here, beside the weak-axis answer
+        icp = register_pair(base_in, new_in, PairMethod::Icp, icp_config, init);
+        r.T_base_new = icp->T_base_new;
+        r.registered = icp->registered;
+        r.verification_quality = icp->registered && !base.empty() && !cloud_new.empty() ? check.fit(icp->T_base_new) : 0.0;
         r.message =
             "slide images failed (" + why + "); fell back to ICP from " + (init ? "the initial guess" : "identity");
         r.status = "icp_fallback";
-        r.refine = icp.refine;
-        r.degeneracy = icp.degeneracy;
+        r.refine = icp->refine;
+        r.degeneracy = icp->degeneracy;
+        r.free_space = r.registered ? check.free_space(r.T_base_new) : -1.0;
         refusal = r.message + ", which fits only {fit} (verification quality below {limit})";
       }
-    } else {
-      refusal = "only {fit} fits the base after fusion (verification quality below {limit}): too little overlap, "
-                "or no alignment found";
+      // A scan the axis assessment rejected (too few closed cross-sections: a drift with side openings,
+      // a short view) still has its centreline; fusion on it is one more answer, and the full-resolution
+      // fit chooses between it and the answer above.
+      const bool weak = slide_status == SlideStatus::no_axis && config.weak_axis_fallback &&
+                        r.base_axis.axis.size() >= 2 && r.new_axis.axis.size() >= 2;
+      if (weak) {
+        const double q_other = r.registered ? check.fit(r.T_base_new) : 0.0;
+        AxisResult b = r.base_axis, n = r.new_axis;
+        b.status = n.status = AxisStatus::ok;
+        FusionResult f = register_fusion(base, b, cloud_new, n, fc, priors);
+        if (f.registered() && f.slide.registered()) {
+          const double q_fusion = check.fit(f.T_base_new);
+          if (q_fusion > q_other) {
+            take(std::move(f));
+            r.verification_quality = q_fusion;
+            r.message = "an axis was rejected (" + why + "); fusion on it fitted better than the other answer (" +
+                        std::to_string(q_fusion) + " against " + std::to_string(q_other) + ")";
+            if (r.status == "ok") r.status = "weak_axis";
+            refusal = r.message + ", but it fits only {fit} (verification quality below {limit})";
+          }
+        }
+      }
     }
   }
   if (r.registered && !refusal.empty() && r.verification_quality < config.min_fit)
     refuse_poor_fit(r, r.verification_quality, config.min_fit, refusal);
+  else if (r.registered && r.free_space > config.max_free_space)
+    refuse_free_space(r);
   r.total_ms = ms_since(t0);
   return r;
 }

@@ -44,6 +44,12 @@ struct PairConfig {
   /// mine; refused the two turnarounds (0.29, 0.30) and mine pairs 12 -> 13 and 20 -> 21 (0.04, 0.20,
   /// 3-4 m off). 0 = off.
   double min_fit = 0.4;
+  /// Answers whose free-space violation (registration/free_space.hpp, the mean share of both scans'
+  /// points put in front of what the other scan saw) exceeds this are refused (status
+  /// "free_space_conflict", exit 1).
+  double max_free_space = 0.1;
+  /// ICP alone is verified like fusion (fit, free space, a weakly constrained direction: "ambiguous").
+  bool verify_icp = true;
   bool thin = true;
   double thin_voxel_m = 0.0;
 };
@@ -64,6 +70,8 @@ struct PairResult {
   std::size_t hypothesis_chosen = 0;
   bool prior_chosen = false;           ///< fusion: the initial guess verified better than every slide hypothesis
   std::vector<FusionTrial> trials;     ///< fusion: every hypothesis tried (priors first), as verified
+  std::optional<std::size_t> runner_up;  ///< fusion: the best trial distinct from the answer
+  double free_space = -1;              ///< the answer's free-space violation, [0, 1] (-1: not computed)
   /// Wall-clock times. Both scans are thinned and their axes detected in parallel: thin_ms is the
   /// slower scan's thinning, axis_ms the rest of that block's wall time (so the stages sum to the
   /// total on one core or two); axis_timings sums the two scans' sub-steps (CPU-like).

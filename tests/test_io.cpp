@@ -251,6 +251,25 @@ TEST(Pcd, Version05HeaderWithoutCountAndViewpoint) {
   EXPECT_EQ(read_cloud(q).cloud.size(), 1u);
 }
 
+TEST(Pcd, ViewpointIsTheSensorOriginAndRoundTrips) {
+  TempDir t;
+  const auto p = t.write("vp.pcd",
+                         "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\n"
+                         "VIEWPOINT 1.5 -2 0.25 1 0 0 0\nPOINTS 1\nDATA ascii\n1 2 3\n");
+  const PointCloud c = read_cloud(p).cloud;
+  EXPECT_EQ(c.sensor_origin, Eigen::Vector3f(1.5f, -2.f, 0.25f));
+  EXPECT_EQ(read_cloud(t.write("none.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nHEIGHT 1\n"
+                                           "POINTS 1\nDATA ascii\n1 2 3\n"))
+                .cloud.sensor_origin,
+            Eigen::Vector3f::Zero());
+  const std::string out = t.file("out.pcd");
+  write_cloud(out, c);
+  EXPECT_EQ(read_cloud(out).cloud.sensor_origin, c.sensor_origin);
+  expect_error(t.write("bad_vp.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nHEIGHT 1\n"
+                                     "VIEWPOINT 0 0 nan 1 0 0 0\nPOINTS 1\nDATA ascii\n1 2 3\n"),
+               "VIEWPOINT needs 7 finite numbers");
+}
+
 TEST(Pcd, AnyFieldOrderTypesCountsAndIntensityNames) {
   // Binary: fields intensity(U2) normal(F4 x3, skipped) z y x (F8) rgb(U1 x4) i as well.
   TempDir t;

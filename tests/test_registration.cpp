@@ -10,6 +10,7 @@
 #include "geometry/error.hpp"
 #include "geometry/transform.hpp"
 #include "registration/degeneracy.hpp"
+#include "registration/free_space.hpp"
 #include "registration/icp.hpp"
 
 using namespace slidemap;
@@ -731,6 +732,102 @@ TEST(Verification, ScoresAndPolishAreTheSameOnAnyNumberOfThreads) {
 #include "registration/fusion.hpp"
 #include "registration/ndt.hpp"
 
+namespace {
+/// The range from `o` along unit direction `d` to the inside of the box [lo, hi] (o inside).
+double box_range(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+  double t = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < 3; ++k) {
+    if (d[k] > 1e-12) t = std::min(t, (hi[k] - o[k]) / d[k]);
+    if (d[k] < -1e-12) t = std::min(t, (lo[k] - o[k]) / d[k]);
+  }
+  return t;
+}
+
+/// A 360-degree scan of the inside of the box [lo, hi] from `o` (rays uniform on the sphere), in the
+/// scan frame whose origin is `o` unless `origin_in_frame`, where the points stay in the box's frame and
+/// the sensor origin says where `o` is.
+PointCloud box_scan(const Eigen::Vector3d& o, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, std::uint64_t seed,
+                    int n = 60000, bool origin_in_frame = false) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> g(0, 1);
+  PointCloud c;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d d = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    const Eigen::Vector3d p = o + box_range(o, d, lo, hi) * d;
+    c.points.push_back((origin_in_frame ? p : Eigen::Vector3d(p - o)).cast<float>());
+  }
+  if (origin_in_frame) c.sensor_origin = o.cast<float>();
+  return c;
+}
+}  // namespace
+
+TEST(FreeSpace, ASameScanAgreesAndAShiftedOneViolatesAsARayCastSays) {
+  const Eigen::Vector3d lo(-5, -3, -1.5), hi(5, 3, 1.5);
+  const PointCloud base = box_scan(Eigen::Vector3d::Zero(), lo, hi, 1);
+  const PointCloud other = box_scan(Eigen::Vector3d::Zero(), lo, hi, 2);  // independent rays
+  const RangeImage image(base);
+  EXPECT_GT(image.occupied_pixels(), 1000u);
+  std::vector<Eigen::Vector3f> sample(other.points.begin(), other.points.begin() + 5000);
+  const double margin = 0.05;
+  const FreeSpaceCount same = free_space_violations(image, sample, Eigen::Isometry3d::Identity(), margin);
+  EXPECT_GT(same.tested, 4900u);
+  EXPECT_LT(same.fraction(), 0.002);
+  // Moved by 2 m along x: the oracle casts each moved point's ray against the box itself.
+  for (const Eigen::Vector3d shift : {Eigen::Vector3d(2, 0, 0), Eigen::Vector3d(0, -1, 0.5)}) {
+    const Eigen::Isometry3d T{Eigen::Translation3d(shift)};
+    std::size_t expected = 0;
+    for (const auto& pf : sample) {
+      const Eigen::Vector3d p = T * pf.cast<double>();
+      expected += p.norm() < box_range(Eigen::Vector3d::Zero(), p.normalized(), lo, hi) - margin - 0.1;
+    }
+    const FreeSpaceCount moved = free_space_violations(image, sample, T, margin);
+    EXPECT_GT(double(expected) / double(sample.size()), 0.02) << shift.transpose();
+    EXPECT_NEAR(moved.fraction(), double(expected) / double(sample.size()), 0.03) << shift.transpose();
+  }
+}
+
+TEST(FreeSpace, ScoreIsBothWaysAndUsesTheSensorOrigin) {
+  const Eigen::Vector3d lo(-6, -2, -1.2), hi(6, 2, 1.8);
+  const Eigen::Vector3d o_base(-1.5, 0.3, 0), o_new(1.5, -0.2, 0.1);
+  // Scans in their own frames; the truth maps new into base by the offset of the sensors.
+  const PointCloud base = box_scan(o_base, lo, hi, 3), cloud_new = box_scan(o_new, lo, hi, 4);
+  const Eigen::Isometry3d truth{Eigen::Translation3d(o_new - o_base)};
+  const RangeImage bi(base), ni(cloud_new);
+  const auto bs = verification_sample(base), ns = verification_sample(cloud_new);
+  const FreeSpaceScore right = free_space_score(bi, bs, ni, ns, truth, 0.05);
+  EXPECT_LT(right.violation, 0.005);
+  // Turned round about z (a reversed alignment of a box-shaped corridor): the off-centre sensors make
+  // walls land in each other's open space.
+  const Eigen::Isometry3d reversed = truth * Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitZ());
+  const FreeSpaceScore wrong = free_space_score(bi, bs, ni, ns, reversed, 0.05);
+  EXPECT_GT(wrong.violation, 0.02);
+  EXPECT_GT(wrong.new_in_base.violations, 0u);
+  EXPECT_GT(wrong.base_in_new.violations, 0u);
+  // The same base with its points in the box's frame and VIEWPOINT-style sensor origin: the rays start
+  // there, so the same alignment (now o_new - 0 = the new sensor in the box frame) agrees.
+  const PointCloud base_world = box_scan(o_base, lo, hi, 3, 60000, true);
+  const RangeImage bw(base_world);
+  EXPECT_LT((bw.origin() - o_base).norm(), 1e-6);
+  const Eigen::Isometry3d truth_world{Eigen::Translation3d(o_new)};
+  EXPECT_LT(free_space_violations(bw, ns, truth_world, 0.05).fraction(), 0.005);
+  // Seen from the sensor, the ranges are those of the scan in its own frame.
+  for (const Eigen::Vector3d d : {Eigen::Vector3d(1, 0.2, 0), Eigen::Vector3d(-0.3, 1, 0.4), Eigen::Vector3d(0.3, 0.2, -1)}) {
+    const Eigen::Vector3d dir = d.normalized();
+    EXPECT_NEAR(bw.nearest_range(o_base + 2.0 * dir), bi.nearest_range(2.0 * dir), 0.05);
+    EXPECT_LE(bi.nearest_range(dir), box_range(o_base, dir, lo, hi) + 1e-3);
+  }
+}
+
+TEST(FreeSpace, InvalidConfigThrows) {
+  const PointCloud base = box_scan(Eigen::Vector3d::Zero(), Eigen::Vector3d(-1, -1, -1), Eigen::Vector3d(1, 1, 1), 5, 100);
+  RangeImageConfig bad;
+  bad.points_per_pixel = 0;
+  EXPECT_THROW(RangeImage(base, bad), Error);
+  bad = {};
+  bad.max_resolution_rad = 0.0001;
+  EXPECT_THROW(RangeImage(base, bad), Error);
+}
+
 TEST(Ndt, RecoversSmallPerturbationOnIndependentSamples) {
   const PointCloud a = room(41, 30000, 0.002);
   std::mt19937_64 rng(3);
@@ -880,10 +977,11 @@ struct SimulatedPair {
   PairResult result;
   double error_m = 0.0;
 };
-SimulatedPair register_simulated(const SimulatedRun& sim, std::size_t i, PairMethod method) {
+SimulatedPair register_simulated(const SimulatedRun& sim, std::size_t i, PairMethod method,
+                                 const PairConfig& config = {}) {
   const auto [base, nw, truth] = sim.pair(i);
   SimulatedPair p;
-  p.result = register_pair(base, nw, method, PairConfig{});
+  p.result = register_pair(base, nw, method, config);
   p.error_m = mean_point_error(nw, p.result.T_base_new, truth);
   std::printf("PAIR %zu %s %.3f m (%s, fit %.2f) %s\n", i, method_name(method), p.error_m, p.result.status.c_str(),
               p.result.verification_quality, p.result.message.c_str());
@@ -1044,15 +1142,20 @@ TEST(SimulatedMine, RejectedAxisStillRegistersWhenItFitsBetterThanIcp) {
 }
 
 TEST(SimulatedMine, WeakAxisAnswerThatFitsLittleIsRefused) {
-  // Seed 2's last pair (21 -> 22): the base's axis is rejected, fusion on its centreline fits 28% of the
-  // new scan, better than the ICP fallback (25%), and lands 1.6 m off. It was returned as registered
-  // (status weak_axis, the one path without the check): every answer below min_fit is refused.
+  // Seed 2's last pair (21 -> 22): the base's axis is rejected, and fusion on its centreline alone (the
+  // slide seeds only) fits 28% of the new scan and lands 1.6 m off. Every answer below min_fit is refused.
   const SimulatedRun sim = simulate_run("mine", "--seed 2");
   ASSERT_EQ(sim.T_world.size(), 23u);
-  const SimulatedPair f = register_simulated(sim, 21, PairMethod::Fusion);
-  EXPECT_GT(f.error_m, 0.30) << "the premise: this pair's answer is wrong";
+  PairConfig slide_seeds_only;
+  slide_seeds_only.fusion.feature_hypotheses = false;
+  slide_seeds_only.fusion.identity_hypothesis = false;
+  const SimulatedPair f = register_simulated(sim, 21, PairMethod::Fusion, slide_seeds_only);
+  EXPECT_GT(f.error_m, 0.30) << "the premise: this pair's slide answer is wrong";
   EXPECT_FALSE(f.result.registered) << f.result.status;
   EXPECT_EQ(f.result.status, "poor_fit");
+  // With every source, the pair is registered right or refused, never accepted wrong.
+  const SimulatedPair all = register_simulated(sim, 21, PairMethod::Fusion);
+  if (all.result.registered && all.result.status == "ok") EXPECT_LT(all.error_m, 0.10) << all.result.message;
 }
 
 TEST(ThinScan, MergesOnlyPointsCloserThanTheFinestScale) {
@@ -1098,4 +1201,278 @@ TEST(SimulatedTunnel, DenseJitteredScansRegisterLikeTheOriginals) {
   std::printf("dense pair: slide %.3f m, fusion %.3f m (%s)\n", es, ef, f.status.c_str());
   EXPECT_LT(es, 0.30);
   EXPECT_LT(ef, 0.10);
+}
+
+// ---- feature hypotheses ----
+#include <tbb/global_control.h>
+
+#include "geometry/knn_search.hpp"
+#include "geometry/normals.hpp"
+#include "registration/feature_hypotheses.hpp"
+
+namespace {
+
+struct Box {
+  Eigen::Vector3d lo, hi;
+};
+
+/// A ray from `o` along unit `d`: the distance to where it leaves `room` from inside, or enters
+/// `box` from outside (+inf if it misses). Slab method.
+double ray_exit(const Box& room, const Eigen::Vector3d& o, const Eigen::Vector3d& d) {
+  double t = std::numeric_limits<double>::infinity();
+  for (int a = 0; a < 3; ++a)
+    if (d[a] != 0.0) t = std::min(t, ((d[a] > 0 ? room.hi[a] : room.lo[a]) - o[a]) / d[a]);
+  return t;
+}
+double ray_enter(const Box& box, const Eigen::Vector3d& o, const Eigen::Vector3d& d) {
+  double t0 = 0.0, t1 = std::numeric_limits<double>::infinity();
+  for (int a = 0; a < 3; ++a) {
+    if (d[a] == 0.0) {
+      if (o[a] < box.lo[a] || o[a] > box.hi[a]) return std::numeric_limits<double>::infinity();
+      continue;
+    }
+    double ta = (box.lo[a] - o[a]) / d[a], tb = (box.hi[a] - o[a]) / d[a];
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta), t1 = std::min(t1, tb);
+  }
+  return t0 <= t1 && t0 > 0.0 ? t0 : std::numeric_limits<double>::infinity();
+}
+
+/// A 12 x 8 x 3 m room (floor 1.2 m below the base sensor) with boxes, a shelf and two pillars, no two
+/// alike, scanned from a sensor at pose `T_world_sensor` by `n` rays spread evenly over the sphere
+/// (golden spiral, jittered; none steeper than 60 degrees down: the tripod) with 2 mm range noise:
+/// occlusion and a density falling with range, as a terrestrial scanner sees it. Points in the
+/// sensor's frame, sensor_origin zero.
+PointCloud scan_box_room(const Eigen::Isometry3d& T_world_sensor, std::uint64_t seed, std::size_t n = 50000) {
+  const Box room{{-6, -4, -1.2}, {6, 4, 1.8}};
+  const std::vector<Box> obstacles = {
+      {{2.0, 1.0, -1.2}, {3.2, 1.8, -0.2}},     // a crate
+      {{-4.0, -3.0, -1.2}, {-3.0, -1.5, 0.4}},  // a cabinet
+      {{0.5, -2.5, -1.2}, {0.9, -2.1, 1.8}},    // a pillar
+      {{-1.5, 2.0, -1.2}, {-0.9, 2.6, 1.8}},    // a wider pillar
+      {{4.0, -3.6, -1.2}, {5.5, -2.8, -0.5}},   // a low bench
+      {{-6.0, 0.0, -1.2}, {-5.6, 2.5, 0.8}},    // a shelf on the wall
+      {{3.5, 2.5, 0.2}, {6.0, 4.0, 0.6}},       // a ledge in a corner, off the floor
+  };
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> jitter(-0.5, 0.5);
+  std::normal_distribution<double> noise(0.0, 0.002);
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  const Eigen::Vector3d o = T_world_sensor.translation();
+  PointCloud c;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double z = std::clamp(1.0 - 2.0 * (double(i) + 0.5 + jitter(rng)) / double(n), -1.0, 1.0);
+    if (z < -std::sin(60.0 * M_PI / 180.0)) continue;
+    const double r = std::sqrt(1.0 - z * z), phi = golden * (double(i) + jitter(rng));
+    const Eigen::Vector3d d_sensor(r * std::cos(phi), r * std::sin(phi), z);
+    const Eigen::Vector3d d = T_world_sensor.linear() * d_sensor;
+    double t = ray_exit(room, o, d);
+    for (const Box& b : obstacles) t = std::min(t, ray_enter(b, o, d));
+    c.points.push_back(((t + noise(rng)) * d_sensor).cast<float>());
+  }
+  return c;
+}
+
+/// The fast_gicp pair (tests/data/fastgicp: 251370668 the base, 251371071 the new scan) and its
+/// reference T_base_new (fast_gicp's relative.txt).
+std::tuple<PointCloud, PointCloud, Eigen::Isometry3d> fastgicp_pair() {
+  const std::string dir = std::string(SLIDEMAP_TEST_DATA) + "/fastgicp/";
+  Eigen::Matrix4d M;
+  M << 0.999941, 0.0108432, -0.000635437, 0.485657,  //
+      -0.0108468, 0.999924, -0.00587782, 0.10642,    //
+      0.000571654, 0.00588436, 0.999983, -0.0131581,  //
+      0, 0, 0, 1;
+  return {io::read_cloud(dir + "251370668_sub.pcd").cloud, io::read_cloud(dir + "251371071_sub.pcd").cloud,
+          isometry_from_matrix(M)};
+}
+
+void print_feature_result(const char* name, const FeatureHypothesesResult& r, const Eigen::Isometry3d& truth) {
+  std::printf("%s: %s, voxel %.3f m, keypoints %zu/%zu, %zu %s correspondences, %d iterations; %.1f ms "
+              "(keypoints %.1f, features %.1f, matching %.1f, ransac %.1f, refine %.1f)\n",
+              name, r.status.c_str(), r.voxel_m, r.keypoints_base, r.keypoints_new, r.correspondences,
+              r.mutual ? "mutual" : "one-way", r.iterations, r.time_ms, r.time_keypoints_ms, r.time_features_ms,
+              r.time_matching_ms, r.time_ransac_ms, r.time_refine_ms);
+  for (const auto& h : r.hypotheses) {
+    const PoseError e = pose_error(h.T_base_new, truth);
+    std::printf("  %.3f m %.3f deg off: %zu inliers (%.2f), rmse %.3f m, %zu correspondence inliers\n",
+                e.translation_m, e.rotation_rad * 180 / M_PI, h.inliers, h.inlier_ratio, h.rmse_m,
+                h.correspondence_inliers);
+  }
+}
+
+}  // namespace
+
+TEST(FeatureIndex, NearestMatchesBruteForceIn33Dimensions) {
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<float> u(0.0f, 100.0f);
+  constexpr std::size_t dim = 33, n = 700;
+  std::vector<float> data(n * dim), query(dim);
+  for (auto& x : data) x = u(rng);
+  const FeatureIndex index(data.data(), n, dim);
+  EXPECT_EQ(index.size(), n);
+  for (int q = 0; q < 50; ++q) {
+    for (auto& x : query) x = u(rng);
+    std::size_t best = 0;
+    double best_d2 = std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < n; ++i) {
+      double d2 = 0;
+      for (std::size_t j = 0; j < dim; ++j) d2 += double(data[i * dim + j] - query[j]) * (data[i * dim + j] - query[j]);
+      if (d2 < best_d2) best_d2 = d2, best = i;
+    }
+    const Neighbor nb = index.nearest(query.data());
+    EXPECT_EQ(nb.index, best);
+    EXPECT_NEAR(nb.squared_distance_m2, best_d2, 1e-3 * best_d2);
+  }
+  EXPECT_THROW(FeatureIndex(data.data(), 0, dim).nearest(query.data()), Error);
+}
+
+TEST(FeatureHypotheses, FpfhOfAPlaneIsOneBinPerAngleAndInvariantToMotion) {
+  // On a plane every pair has n1 = n2 perpendicular to the line joining them: theta = alpha = phi = 0,
+  // the middle bin (5) of each block. SPFH puts 100 there, the neighbours' normalised sum another 100.
+  std::vector<Eigen::Vector3f> pts, normals;
+  for (int i = 0; i < 20; ++i)
+    for (int j = 0; j < 20; ++j) pts.emplace_back(0.1f * i, 0.1f * j, 0.0f), normals.emplace_back(0, 0, 1);
+  const std::vector<float> f = fpfh_features(pts, normals, 0.25);
+  ASSERT_EQ(f.size(), pts.size() * 33);
+  for (std::size_t i = 0; i < pts.size(); ++i)
+    for (std::size_t j = 0; j < 33; ++j) EXPECT_NEAR(f[i * 33 + j], j % 11 == 5 ? 200.0f : 0.0f, 1e-3) << i << " " << j;
+  // A rigid motion of points and normals leaves any scene's features alone.
+  const PointCloud scan = scan_box_room(Eigen::Isometry3d::Identity(), 3, 8000);
+  const PointCloud down = voxel_downsample(scan, {0.3, VoxelMode::Centroid});
+  const NormalResult nr = estimate_normals(down, {});
+  const Eigen::Isometry3d T = make_isometry(0.3, -0.2, 1.0, {5, -3, 2});
+  std::vector<Eigen::Vector3f> moved, moved_normals;
+  for (std::size_t i = 0; i < down.size(); ++i) {
+    moved.push_back((T * down.points[i].cast<double>()).cast<float>());
+    moved_normals.push_back((T.linear() * nr.normals[i].cast<double>()).cast<float>());
+  }
+  const std::vector<float> a = fpfh_features(down.points, nr.normals, 1.5);
+  const std::vector<float> b = fpfh_features(moved, moved_normals, 1.5);
+  double worst = 0.0;
+  for (std::size_t k = 0; k < a.size(); ++k) worst = std::max(worst, double(std::abs(a[k] - b[k])));
+  // Float rounding only (a pair moved across a bin edge would shift two bins by ~100 / its pairs).
+  EXPECT_LT(worst, 0.5) << "of bins summing to 600";
+}
+
+TEST(FeatureHypotheses, BoxRoomFromAPoseSixtyDegreesAndTwoMetresAway) {
+  // Two independent scans of the box room; the new sensor 55 degrees of yaw, 1.9 m and a tilt away.
+  const Eigen::Isometry3d T_true =
+      make_isometry(1.0 * M_PI / 180, -2.0 * M_PI / 180, 55.0 * M_PI / 180, {1.5, -1.2, 0.05});
+  const PointCloud base = scan_box_room(Eigen::Isometry3d::Identity(), 11);
+  const PointCloud nw = scan_box_room(T_true, 12);
+  const FeatureHypothesesResult r = feature_hypotheses(base, nw);
+  print_feature_result("box room", r, T_true);
+  ASSERT_EQ(r.status, "ok");
+  ASSERT_FALSE(r.hypotheses.empty());
+  EXPECT_LE(r.hypotheses.size(), 3u);
+  const PoseError e = pose_error(r.hypotheses[0].T_base_new, T_true);
+  EXPECT_LT(e.translation_m, 0.05);
+  EXPECT_LT(e.rotation_rad, 1.0 * M_PI / 180);
+  // The derived grid keeps about target_keypoints voxels (the denser cloud sets it).
+  EXPECT_GT(std::max(r.keypoints_base, r.keypoints_new), 1000u);
+  EXPECT_LT(std::max(r.keypoints_base, r.keypoints_new), 3000u);
+  for (std::size_t i = 1; i < r.hypotheses.size(); ++i) {
+    EXPECT_LE(r.hypotheses[i].inliers, r.hypotheses[i - 1].inliers);
+    const PoseError d = pose_error(r.hypotheses[i].T_base_new, r.hypotheses[0].T_base_new);
+    EXPECT_TRUE(d.translation_m > 0.5 || d.rotation_rad > 5.0 * M_PI / 180) << "hypotheses must be distinct";
+  }
+}
+
+TEST(FeatureHypotheses, RealLidarPairFromAFarStart) {
+  // fast_gicp's outdoor lidar pair, the new scan also turned by 40 degrees and moved 3 m (its sensor
+  // with it), so the answer is nowhere near the identity.
+  auto [base, nw, T_ref] = fastgicp_pair();
+  const Eigen::Isometry3d X = make_isometry(0, 0, 40.0 * M_PI / 180, {3.0, -1.0, 0.2});
+  PointCloud moved = transformed(nw, X);
+  moved.sensor_origin = (X * nw.sensor_origin.cast<double>()).cast<float>();
+  const Eigen::Isometry3d truth = T_ref * X.inverse();
+  const FeatureHypothesesResult r = feature_hypotheses(base, moved);
+  print_feature_result("fast_gicp pair", r, truth);
+  ASSERT_EQ(r.status, "ok");
+  ASSERT_FALSE(r.hypotheses.empty());
+  const PoseError e = pose_error(r.hypotheses[0].T_base_new, truth);
+  // Measured 3.1 cm and 0.16 degrees off fast_gicp's own answer, on keypoints 0.62 m apart.
+  EXPECT_LT(e.translation_m, 0.10);
+  EXPECT_LT(e.rotation_rad, 0.5 * M_PI / 180);
+}
+
+TEST(FeatureHypotheses, SameInputSameOutputOnAnyNumberOfThreads) {
+  const Eigen::Isometry3d T_true = make_isometry(0, 0, 0.5, {1.0, 0.5, 0});
+  const PointCloud base = scan_box_room(Eigen::Isometry3d::Identity(), 21, 20000);
+  const PointCloud nw = scan_box_room(T_true, 22, 20000);
+  FeatureHypothesesConfig cfg;
+  cfg.confidence = 1.0;  // all max_iterations: every chunk and wave
+  cfg.max_iterations = 5000;
+  const FeatureHypothesesResult a = feature_hypotheses(base, nw, cfg), b = feature_hypotheses(base, nw, cfg);
+  FeatureHypothesesResult c;
+  {
+    const tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    c = feature_hypotheses(base, nw, cfg);
+  }
+  for (const FeatureHypothesesResult* o : {&b, static_cast<const FeatureHypothesesResult*>(&c)}) {
+    EXPECT_EQ(o->status, a.status);
+    EXPECT_EQ(o->voxel_m, a.voxel_m);
+    EXPECT_EQ(o->keypoints_base, a.keypoints_base);
+    EXPECT_EQ(o->correspondences, a.correspondences);
+    EXPECT_EQ(o->iterations, a.iterations);
+    ASSERT_EQ(o->hypotheses.size(), a.hypotheses.size());
+    for (std::size_t i = 0; i < a.hypotheses.size(); ++i) {
+      EXPECT_EQ(o->hypotheses[i].T_base_new.matrix(), a.hypotheses[i].T_base_new.matrix());
+      EXPECT_EQ(o->hypotheses[i].inliers, a.hypotheses[i].inliers);
+      EXPECT_EQ(o->hypotheses[i].rmse_m, a.hypotheses[i].rmse_m);
+    }
+  }
+  // Another seed draws other samples (and still finds the room).
+  cfg.seed = 2;
+  const FeatureHypothesesResult d = feature_hypotheses(base, nw, cfg);
+  ASSERT_FALSE(d.hypotheses.empty());
+  EXPECT_LT(pose_error(d.hypotheses[0].T_base_new, T_true).translation_m, 0.05);
+}
+
+TEST(FeatureHypotheses, InvalidConfigAndEmptyCloudsThrow) {
+  const PointCloud c = scan_box_room(Eigen::Isometry3d::Identity(), 31, 3000);
+  auto bad = [&](auto change) {
+    FeatureHypothesesConfig cfg;
+    change(cfg);
+    EXPECT_THROW(feature_hypotheses(c, c, cfg), Error);
+  };
+  bad([](auto& k) { k.voxel_m = -0.1; });
+  bad([](auto& k) { k.voxel_m = std::numeric_limits<double>::quiet_NaN(); });
+  bad([](auto& k) { k.target_keypoints = 0; });
+  bad([](auto& k) { k.normal_radius_factor = 0; });
+  bad([](auto& k) { k.feature_radius_factor = -1; });
+  bad([](auto& k) { k.min_mutual_correspondences = 2; });
+  bad([](auto& k) { k.max_iterations = 0; });
+  bad([](auto& k) { k.confidence = 0; });
+  bad([](auto& k) { k.confidence = 1.5; });
+  bad([](auto& k) { k.edge_similarity = 1.0; });
+  bad([](auto& k) { k.edge_similarity = 0.0; });
+  bad([](auto& k) { k.inlier_distance_factor = 0; });
+  bad([](auto& k) { k.max_hypotheses = 0; });
+  bad([](auto& k) { k.distinct_translation_m = -1; });
+  EXPECT_THROW(feature_hypotheses(PointCloud{}, c), Error);
+  EXPECT_THROW(feature_hypotheses(c, PointCloud{}), Error);
+  // Degenerate data is a status, not an exception.
+  PointCloud line;
+  for (int i = 0; i < 100; ++i) line.points.emplace_back(0.1f * i, 0.0f, 0.0f);
+  const FeatureHypothesesResult r = feature_hypotheses(line, line);
+  EXPECT_EQ(r.status, "too_few_keypoints");
+  EXPECT_TRUE(r.hypotheses.empty());
+}
+
+TEST(FeatureHypotheses, SimulatedHallPairsPutTheTruthFirst) {
+  // The simulated hall (a corridor with doors, pillars and alcoves): the best hypothesis of each
+  // consecutive pair is the truth (measured 0.3, 0.8 and 4.2 cm off). The runners-up are the
+  // corridor's repeats (1.2 - 3 m along it) and its reversal, for the verification to reject.
+  const SimulatedRun sim = simulate_run("hall", "--scans 4");
+  ASSERT_EQ(sim.T_world.size(), 4u);
+  for (std::size_t i = 0; i + 1 < sim.T_world.size(); ++i) {
+    const auto [base, nw, truth] = sim.pair(i);
+    const FeatureHypothesesResult r = feature_hypotheses(base, nw);
+    print_feature_result(("hall pair " + std::to_string(i)).c_str(), r, truth);
+    ASSERT_FALSE(r.hypotheses.empty()) << r.status;
+    const PoseError e = pose_error(r.hypotheses[0].T_base_new, truth);
+    EXPECT_LT(e.translation_m, 0.10) << "pair " << i;
+    EXPECT_LT(e.rotation_rad, 1.0 * M_PI / 180) << "pair " << i;
+  }
 }

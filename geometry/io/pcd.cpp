@@ -38,6 +38,7 @@ struct Header {
   std::string data;
   std::size_t data_offset = 0;  ///< first byte after the DATA line
   std::size_t point_size = 0;   ///< bytes per point
+  Eigen::Vector3f viewpoint = Eigen::Vector3f::Zero();  ///< VIEWPOINT's translation: the sensor origin
 };
 
 // Caps that keep every size computation far from overflow and reject nonsense headers early.
@@ -60,8 +61,16 @@ Header parse_header(std::string_view bytes, const std::string& name) {
       if (tok.size() != 2 || !detail::parse_size(tok[1], v))
         throw Error(name, "line " + std::to_string(ln) + ": " + std::string(key) + " needs one non-negative integer");
     };
-    if (key == "VERSION" || key == "VIEWPOINT") {
-      continue;  // VIEWPOINT is an acquisition pose; slidemap keeps points in the file's frame.
+    if (key == "VERSION") {
+      continue;
+    } else if (key == "VIEWPOINT") {
+      // tx ty tz qw qx qy qz: the acquisition pose in the points' frame. The points stay in the file's
+      // frame; the translation is the sensor origin (the rays' origin for free-space verification).
+      double v[7];
+      bool ok = tok.size() == 8;
+      for (std::size_t i = 0; ok && i < 7; ++i) ok = detail::parse_double(tok[i + 1], v[i]) && std::isfinite(v[i]);
+      if (!ok) throw Error(name, "line " + std::to_string(ln) + ": VIEWPOINT needs 7 finite numbers (tx ty tz qw qx qy qz)");
+      h.viewpoint = Eigen::Vector3d(v[0], v[1], v[2]).cast<float>();
     } else if (key == "FIELDS" || key == "COLUMNS") {  // COLUMNS: the v0.5 spelling
       if (tok.size() < 2 || tok.size() - 1 > kMaxFields) throw Error(name, "line " + std::to_string(ln) + ": bad FIELDS line");
       for (std::size_t i = 1; i < tok.size(); ++i) h.fields.push_back(Field{std::string(tok[i])});
@@ -277,6 +286,7 @@ LoadedCloud parse_pcd(std::string_view bytes, const std::string& name) {
   } else {
     throw Error(name, "unknown DATA type " + quoted(h.data) + " (expected ascii, binary or binary_compressed)");
   }
+  out.cloud.sensor_origin = h.viewpoint;
   return out;
 }
 
@@ -290,7 +300,8 @@ void encode_pcd(std::ostream& out, const PointCloud& cloud, PcdEncoding encoding
   out << "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\n"
       << (wi ? "FIELDS x y z intensity\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\n"
              : "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n")
-      << "WIDTH " << n << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << n << "\nDATA " << data << "\n";
+      << "WIDTH " << n << "\nHEIGHT 1\nVIEWPOINT " << cloud.sensor_origin.x() << ' '
+      << cloud.sensor_origin.y() << ' ' << cloud.sensor_origin.z() << " 1 0 0 0\nPOINTS " << n << "\nDATA " << data << "\n";
   const std::size_t nf = wi ? 4 : 3;
   auto field = [&](std::size_t i, std::size_t f) { return f < 3 ? cloud.points[i][static_cast<int>(f)] : cloud.intensity[i]; };
   if (encoding == PcdEncoding::Ascii) {

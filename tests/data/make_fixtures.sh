@@ -31,6 +31,12 @@ pcl_convert_pcd_ascii_binary "$tmp/f.pcd" pcl/fastgicp_sub_ascii.pcd 0 9 >/dev/n
 pcl_convert_pcd_ascii_binary pcl/fastgicp_sub_ascii.pcd pcl/fastgicp_sub_binary.pcd 1 >/dev/null
 pcl_convert_pcd_ascii_binary pcl/fastgicp_sub_ascii.pcd pcl/fastgicp_sub_binary_compressed.pcd 2 >/dev/null
 pcl_pcd2ply -format 1 pcl/fastgicp_sub_binary.pcd pcl/fastgicp_sub_pcl_binary.ply >/dev/null
+# The whole pair, finer, for registration tests (feature hypotheses against fast_gicp's relative.txt).
+mkdir -p fastgicp
+for f in 251370668 251371071; do
+  pcl_voxel_grid "$SHARED/fastgicp-pair/$f.pcd" "$tmp/$f.pcd" -leaf 0.15,0.15,0.15 >/dev/null
+  pcl_convert_pcd_ascii_binary "$tmp/$f.pcd" "fastgicp/${f}_sub.pcd" 2 >/dev/null
+done
 
 # --- An organized cloud (40 x 30, with NaN holes): numpy writes ascii, PCL rewrites it binary ----
 "$PY" - <<'PYEOF'
