@@ -168,6 +168,8 @@ const std::map<std::string, Entry>& entries() {
       SM_NUM("fusion.free_space_weight", fusion.free_space_weight),
       SM_BOOL("fusion.identity_hypothesis", fusion.identity_hypothesis),
       SM_NUM("fusion.ambiguity_margin", fusion.ambiguity_margin),
+      SM_NUM("fusion.ambiguity_ratio", fusion.ambiguity_ratio),
+      SM_NUM("fusion.ambiguity_ratio_near", fusion.ambiguity_ratio_near),
       SM_NUM("fusion.distinct_translation_m", fusion.distinct_translation_m),
       SM_NUM("fusion.distinct_rotation_deg", fusion.distinct_rotation_deg),
       SM_NUM("fusion.free_space.margin_m", fusion.free_space.margin_m),

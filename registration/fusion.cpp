@@ -68,16 +68,21 @@ std::pair<double, double> overlap_fit(const KnnIndex& index, const PointCloud& c
           cloud_new.empty() ? 0.0 : double(used) / double(cloud_new.size())};
 }
 
-/// A length scale for a scan with no tunnel radius (a room, an outdoor scan): half the median range of
-/// its points from the sensor.
-double scene_radius(const PointCloud& cloud) {
+}  // namespace
+
+double median_range(const PointCloud& cloud) {
   std::vector<float> r;
   const std::size_t step = std::max<std::size_t>(1, cloud.size() / 2000);
   for (std::size_t i = 0; i < cloud.size(); i += step) r.push_back((cloud.points[i] - cloud.sensor_origin).norm());
-  if (r.empty()) return 1.0;
+  if (r.empty()) return 0.0;
   std::nth_element(r.begin(), r.begin() + r.size() / 2, r.end());
-  return std::max(0.1, 0.5 * double(r[r.size() / 2]));
+  return double(r[r.size() / 2]);
 }
+
+namespace {
+/// A length scale for a scan with no tunnel radius (a room, an outdoor scan): half the median range of
+/// its points from the sensor.
+double scene_radius(const PointCloud& cloud) { return cloud.empty() ? 1.0 : std::max(0.1, 0.5 * median_range(cloud)); }
 
 /// Fusion's refinement side, which needs the base's axis but not the slide answer: built while the
 /// slide images are matched when the tunnel radius is known.
@@ -142,15 +147,22 @@ void flag_ambiguity(FusionResult& result, const FusionConfig& config) {
     if (!distinct_alignments(t.T_refined, result.T_base_new, config)) continue;
     if (!result.runner_up || t.score > result.trials[*result.runner_up].score) result.runner_up = k;
   }
-  if (!result.runner_up || result.status != "ok") return;
+  if (!result.runner_up || (result.status != "ok" && result.status != "slide_only")) return;
   const FusionTrial& r = result.trials[*result.runner_up];
-  if (r.score < chosen.score - config.ambiguity_margin) return;
+  // An answer that puts the two sensors close together lays each scan's dense near field on the
+  // other's: in a self-similar tunnel it covers more of the base than the truth does, at the same
+  // residuals, and so scores high whether it is right or not. Such an answer must stand out by more.
+  const bool sensors_together = result.sensor_separation_m < result.near_range_m;
+  const double ratio = sensors_together ? config.ambiguity_ratio_near : config.ambiguity_ratio;
+  const double needed = std::max(config.ambiguity_margin, ratio * chosen.score);
+  if (r.score < chosen.score - needed) return;
   const PoseError e = pose_error(r.T_refined, result.T_base_new);
-  char buf[256];
+  char buf[320];
   std::snprintf(buf, sizeof buf,
-                "another alignment %.2f m and %.1f deg away verifies about as well (score %.3f against %.3f, "
-                "within %.3f): the data do not decide between them",
-                e.translation_m, e.rotation_rad * 180.0 / M_PI, r.score, chosen.score, config.ambiguity_margin);
+                "another alignment %.2f m and %.1f deg away verifies about as well (score %.3f against %.3f; "
+                "the answer must lead by %.3f%s): the data do not decide between them",
+                e.translation_m, e.rotation_rad * 180.0 / M_PI, r.score, chosen.score, needed,
+                sensors_together ? ", more as it puts the sensors together" : "");
   result.status = "ambiguous";
   result.message = buf;
 }
@@ -313,12 +325,34 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
     return t;
   };
 
-  // Priors first: when a prior and a slide hypothesis verify alike, the prior (odometry, the mapper's
-  // prediction) is kept. Then the slide hypotheses in order of their fit before refinement (the same
-  // verification score), only the best `refine_hypotheses` of them when that is set. Every trial is
-  // independent (read-only shared state): they run in parallel, each into its own slot.
+  // Priors first: when a prior and another hypothesis verify alike, the prior (odometry, the mapper's
+  // prediction) is kept. Then the other sources' seeds in order of their score before refinement (the
+  // same judge: polished, fit less free-space violations), only the best `refine_hypotheses` of them
+  // when that is set. The candidates come in order of preference: the slide hypotheses, the feature
+  // hypotheses, no motion; one within a box spacing and a degree of an earlier candidate is left out
+  // (it refines to the same alignment). Every trial is independent (read-only shared state): they run
+  // in parallel, each into its own slot.
   const std::size_t n_priors = priors.size();
-  std::vector<std::pair<double, std::size_t>> order(result.slide.hypotheses.size());
+  struct Candidate {
+    Eigen::Isometry3d T;
+    const char* source;
+  };
+  std::vector<Candidate> candidates;
+  auto near_earlier = [&](const Eigen::Isometry3d& T) {
+    for (const Candidate& c : candidates) {
+      const PoseError e = pose_error(c.T, T);
+      if (e.translation_m < config.slide.images.box_spacing_m && e.rotation_rad < M_PI / 180.0) return true;
+    }
+    return false;
+  };
+  for (const SlideHypothesis& h : result.slide.hypotheses) candidates.push_back({h.T_base_new, "slide"});
+  if (slide_ok && candidates.empty()) candidates.push_back({result.T_base_new_slide, "slide"});
+  for (const FeatureHypothesis& h : features.hypotheses)
+    if (!near_earlier(h.T_base_new)) candidates.push_back({h.T_base_new, "features"});
+  // ICP from no motion: a prior, when given, already is the expected motion.
+  if (config.identity_hypothesis && priors.empty() && !near_earlier(Eigen::Isometry3d::Identity()))
+    candidates.push_back({Eigen::Isometry3d::Identity(), "identity"});
+  std::vector<std::pair<double, std::size_t>> order(candidates.size());
   // When only some are refined, the screening polishes each seed first (as slide verification does):
   // unpolished, a true seed a few cm off scores below a reversed or slid one.
   const bool polish = config.refine_hypotheses > 0 && config.slide.polish_iterations > 0;
@@ -327,13 +361,14 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   PlaneFitOptions screening = config.verification;
   screening.cached_planes = polish;  // a ranking only: the refined trials are scored exactly
   tbb::parallel_for(std::size_t{0}, order.size(), [&](std::size_t k) {
-    const Eigen::Isometry3d& T = result.slide.hypotheses[k].T_base_new;
-    order[k] = {-plane_fit_quality(base_full_index, sample,
-                                   polish ? polish_alignment(base_full_index, polish_points, T, polish_c,
-                                                             config.slide.polish_iterations)
-                                          : T,
-                                   plane_c, screening),
-                k};
+    const Eigen::Isometry3d& T0 = candidates[k].T;
+    const Eigen::Isometry3d T =
+        polish ? polish_alignment(base_full_index, polish_points, T0, polish_c, config.slide.polish_iterations) : T0;
+    const double fs = config.free_space_weight > 0 ? free_space_score(side.base_image, side.base_sample, side.new_image,
+                                                                      sample, T, side.free_margin)
+                                                         .violation
+                                                   : 0.0;
+    order[k] = {-(plane_fit_quality(base_full_index, sample, T, plane_c, screening) - config.free_space_weight * fs), k};
   });
   std::stable_sort(order.begin(), order.end());
   if (config.refine_hypotheses > 0 && order.size() > static_cast<std::size_t>(config.refine_hypotheses))
@@ -346,22 +381,16 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   const Eigen::Vector3d gravity = base_axis.axis.gravity();
   const Eigen::Isometry3d expected_inv = priors.empty() ? Eigen::Isometry3d::Identity() : priors.front().inverse();
   std::stable_partition(order.begin(), order.end(), [&](const auto& o) {
-    return !turns_around(expected_inv * result.slide.hypotheses[o.second].T_base_new, gravity);
+    return !turns_around(expected_inv * candidates[o.second].T, gravity);
   });
   std::vector<std::pair<Eigen::Isometry3d, std::optional<double>>> seeds;
   std::vector<const char*> sources;  // where each seed came from
   for (const auto& T : priors) seeds.emplace_back(T, std::nullopt), sources.push_back("prior");
-  for (const auto& [neg_q, k] : order) {  // a polished screening score is not the seed's own
-    seeds.emplace_back(result.slide.hypotheses[k].T_base_new, polish ? std::nullopt : std::optional<double>(-neg_q));
-    sources.push_back("slide");
+  for (const auto& [neg_q, k] : order) {  // a screening score with free space is not the seed's own fit
+    const bool own = !polish && config.free_space_weight == 0;
+    seeds.emplace_back(candidates[k].T, own ? std::optional<double>(-neg_q) : std::nullopt);
+    sources.push_back(candidates[k].source);
   }
-  if (slide_ok && seeds.size() == n_priors)
-    seeds.emplace_back(result.T_base_new_slide, std::nullopt), sources.push_back("slide");
-  for (const FeatureHypothesis& h : features.hypotheses)
-    seeds.emplace_back(h.T_base_new, std::nullopt), sources.push_back("features");
-  // ICP from no motion, last: it must verify clearly better than every other source to be chosen.
-  if (config.identity_hypothesis && priors.empty())
-    seeds.emplace_back(Eigen::Isometry3d::Identity(), std::nullopt), sources.push_back("identity");
   // Keep the slide answer when the refinement diverged or fits worse; a refinement that moved far
   // from the slide answer is kept only if it verifies better than it.
   const double max_move = config.max_correction_m > 0 ? config.max_correction_m : 2.0 * radius;
@@ -476,6 +505,11 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // lower on correct pairs (far, grazing points weigh most) and is comparable only between hypotheses
   // of one pair; min_fit, the warnings and the mapper's trust are calibrated on the per-point share.
   result.verification_quality = result.refinement_accepted ? q_refined : q_seed;
+  result.sensor_separation_m = (result.T_base_new * cloud_new.sensor_origin.cast<double>() -
+                                base.sensor_origin.cast<double>()).norm();
+  // The scale of "together": the tunnel's diameter when the slide images found one, else the new
+  // scan's median range (a room, an outdoor scan).
+  result.near_range_m = base_axis.tunnel_radius_m > 0 ? 2.0 * base_axis.tunnel_radius_m : median_range(cloud_new);
   flag_ambiguity(result, config);
   if (result.degeneracy.degenerate_along_axis && result.message.empty())
     result.message = "the refinement did not constrain translation along the axis: it rests on the slide image match";

@@ -96,6 +96,13 @@ struct FusionConfig {
   /// `distinct_translation_m` or `distinct_rotation_deg` away) scores within `ambiguity_margin` of it,
   /// the status is "ambiguous" and the trials list both.
   double ambiguity_margin = 0.02;
+  /// ... and also when it scores within this share of the answer's score: a runner-up at 90 % of the
+  /// answer's score is not clearly worse.
+  double ambiguity_ratio = 0.1;
+  /// The share when the answer puts the two sensors closer than the tunnel's diameter (without an
+  /// axis: the new scan's median range; the near-field bias of the fit, see flag_ambiguity): measured on the simulated and survey pairs, wrong
+  /// answers with a runner-up within 53 % of their score, none beyond (docs/registration.md).
+  double ambiguity_ratio_near = 0.6;
   double distinct_translation_m = 0.5;
   double distinct_rotation_deg = 5.0;
   DegeneracyConfig degeneracy;
@@ -135,6 +142,8 @@ struct FusionResult {
   std::vector<FusionTrial> trials;
   /// The best-scoring trial distinct from the answer (FusionConfig::distinct_*), if any.
   std::optional<std::size_t> runner_up;
+  double sensor_separation_m = 0.0;  ///< the distance between the two sensors under the answer
+  double near_range_m = 0.0;         ///< "together": the tunnel's diameter, else the new scan's median range
   /// The answer's point-to-plane verification score per point (FitWeighting::Points), in [0, 1]: the
   /// share of the new scan that fits. The trials' qualities are the selection scores
   /// (FusionConfig::verification), comparable only within the pair.
@@ -154,11 +163,14 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
                              const AxisResult& new_axis, const FusionConfig& config = {},
                              const std::vector<Eigen::Isometry3d>& priors = {});
 
+/// The median range of a scan's points from its sensor origin (m), over about 2000 of them; 0 when empty.
+double median_range(const PointCloud& cloud);
+
 /// Whether two alignments differ by more than the config's distinct_translation_m or distinct_rotation_deg.
 bool distinct_alignments(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, const FusionConfig& config);
 
-/// Sets `result.runner_up` and, when it scores within config.ambiguity_margin of the chosen trial and
-/// the status is "ok", the status "ambiguous" with a message naming both.
+/// Sets `result.runner_up` and, when it scores within the config's ambiguity margin or ratio of the
+/// chosen trial and the status is "ok", the status "ambiguous" with a message naming both.
 void flag_ambiguity(FusionResult& result, const FusionConfig& config);
 
 /// Refines `T_base_new_init` with ICP or NDT on the given clouds (no overlap isolation), the shared

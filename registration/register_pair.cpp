@@ -153,6 +153,13 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
         r.status = "ambiguous";
         r.message = "ICP left a direction unconstrained (" + r.degeneracy->weak_direction +
                     "): the answer may have slid along it";
+      } else if ((r.T_base_new * nt.sensor_origin.cast<double>() - bt.sensor_origin.cast<double>()).norm() <
+                 median_range(nt)) {
+        // A local answer that keeps the sensors together has the near-field bias of the fit
+        // (register_fusion's flag_ambiguity) and no competing hypothesis to be judged against.
+        r.status = "ambiguous";
+        r.message = "ICP's answer keeps the two sensors together, where a slid alignment of a self-similar "
+                    "scene fits as well; nothing else was tried (use fusion)";
       }
     }
     r.refine = std::move(icp);

@@ -818,6 +818,23 @@ TEST(FreeSpace, ScoreIsBothWaysAndUsesTheSensorOrigin) {
   }
 }
 
+TEST(FreeSpace, RanksTheTruthAboveAReversedAndASlidAlignmentOfACorridor) {
+  // A closed corridor 8 m long: scans from 2.5 m apart, off the centre line. Slid by 2 m along it or
+  // turned round, one scan's end wall lands in the other's open corridor.
+  const Eigen::Vector3d lo(-4, -1, -1), hi(4, 1.2, 1.5);
+  const Eigen::Vector3d o_base(-1.5, 0.2, 0), o_new(1, -0.3, 0.1);
+  const PointCloud base = box_scan(o_base, lo, hi, 11), cloud_new = box_scan(o_new, lo, hi, 12);
+  const RangeImage bi(base), ni(cloud_new);
+  const auto bs = verification_sample(base), ns = verification_sample(cloud_new);
+  const Eigen::Isometry3d truth{Eigen::Translation3d(o_new - o_base)};
+  const Eigen::Isometry3d slid = Eigen::Translation3d(2, 0, 0) * truth;
+  const Eigen::Isometry3d reversed = truth * Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitZ());
+  const double v_truth = free_space_score(bi, bs, ni, ns, truth, 0.05).violation;
+  EXPECT_LT(v_truth, 0.005);
+  EXPECT_GT(free_space_score(bi, bs, ni, ns, slid, 0.05).violation, v_truth + 0.005);
+  EXPECT_GT(free_space_score(bi, bs, ni, ns, reversed, 0.05).violation, v_truth + 0.005);
+}
+
 TEST(FreeSpace, InvalidConfigThrows) {
   const PointCloud base = box_scan(Eigen::Vector3d::Zero(), Eigen::Vector3d(-1, -1, -1), Eigen::Vector3d(1, 1, 1), 5, 100);
   RangeImageConfig bad;
@@ -1125,7 +1142,54 @@ TEST(SimulatedHall, SymmetricCorridorIsNotRegisteredUpsideDownOrReversed) {
   for (std::size_t i : {8u, 11u, 16u}) {
     const SimulatedPair f = register_simulated(sim, i, PairMethod::Fusion);
     EXPECT_LT(f.error_m, 0.10) << "pair " << i << ": " << f.result.status;
+    // The judge ranks the truth above every reversed or slid alternative it refined, or says the pair
+    // is ambiguous: never a wrong answer with status ok.
+    const auto [base, nw, truth] = sim.pair(i);
+    double truth_score = -1, best_wrong = -1;
+    for (const FusionTrial& t : f.result.trials) {
+      const PoseError e = pose_error(t.T_refined, truth);
+      if (e.translation_m < 0.1 && e.rotation_rad < 2 * M_PI / 180) truth_score = std::max(truth_score, t.score);
+      if (e.translation_m > 0.5 || e.rotation_rad > 5 * M_PI / 180) best_wrong = std::max(best_wrong, t.score);
+    }
+    EXPECT_GE(truth_score, 0) << "pair " << i << ": the truth is among the refined hypotheses";
+    if (f.result.status == "ok") EXPECT_GT(truth_score, best_wrong) << "pair " << i;
+    else EXPECT_EQ(f.result.status, "ambiguous") << "pair " << i;
   }
+}
+
+TEST(Fusion, FeaturelessTubeIsAmbiguousAndListsTheAlternatives) {
+  // A smooth straight tube: every shift along it fits alike, so the answer must not be "ok".
+  const PointCloud base = synthetic_tunnel(0, 16, 21, true, 60000);
+  const PointCloud seen = transformed(synthetic_tunnel(2.5, 16.5, 22, true, 60000), make_isometry(0, 0, 0, {-2.5, 0, 0}));
+  const PairResult r = register_pair(base, seen, PairMethod::Fusion, PairConfig{});
+  EXPECT_NE(r.status, "ok") << r.message;
+  if (r.registered) {
+    EXPECT_EQ(r.status, "ambiguous") << r.message;
+    ASSERT_TRUE(r.runner_up.has_value());
+    EXPECT_TRUE(distinct_alignments(r.trials[*r.runner_up].T_refined, r.T_base_new, PairConfig{}.fusion));
+  }
+  // The command: exit 3 for ambiguous (1 if refused), and the JSON lists every verified hypothesis.
+  const auto dir = temp_dir("ambiguous");
+  io::write_cloud((dir / "base.pcd").string(), base);
+  io::write_cloud((dir / "new.pcd").string(), seen);
+  const CliRun c = run("register " + (dir / "base.pcd").string() + " " + (dir / "new.pcd").string() + " --json");
+  const auto j = nlohmann::json::parse(c.out);
+  EXPECT_EQ(c.code, j["status"] == "ambiguous" ? 3 : 1) << j["status"];
+  EXPECT_GE(j["hypotheses"].size(), 2u);
+  for (const auto& h : j["hypotheses"])
+    EXPECT_TRUE(h.contains("source") && h.contains("transform") && h.contains("fit") && h.contains("free_space"));
+}
+
+TEST(Fusion, UnrelatedScansAreRefusedWithExitOne) {
+  // A tunnel and a room share nothing: whatever the sources propose is refused (or ambiguous).
+  const auto dir = temp_dir("refused");
+  io::write_cloud((dir / "base.pcd").string(), synthetic_tunnel(0, 8, 71, false, 40000));
+  io::write_cloud((dir / "new.pcd").string(), room(72, 40000));
+  const CliRun c = run("register " + (dir / "base.pcd").string() + " " + (dir / "new.pcd").string() + " --json");
+  const auto j = nlohmann::json::parse(c.out);
+  if (j["status"] == "ambiguous") EXPECT_EQ(c.code, 3);
+  else EXPECT_EQ(c.code, 1) << j["status"] << " " << j["message"];
+  EXPECT_NE(j["status"], "ok");
 }
 
 TEST(SimulatedMine, RejectedAxisStillRegistersWhenItFitsBetterThanIcp) {
