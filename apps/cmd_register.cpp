@@ -132,7 +132,10 @@ Command add_register_command(CLI::App& root) {
               times["compare"] = s.compare_ms;
               times["extract"] = s.extract_ms;
               times["verify"] = s.verify_ms;
-              if (method == PairMethod::Fusion || method == PairMethod::FusionNdt) times["refine"] = r.refine_ms;
+              if (method == PairMethod::Fusion || method == PairMethod::FusionNdt) {
+                times["refine"] = r.refine_ms;
+                times["features"] = r.features_ms;
+              }
               json thetas = json::array();
               if (!s.hypotheses.empty())
                 for (double t : s.hypotheses.front().theta_rad) thetas.push_back(t);

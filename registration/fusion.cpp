@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <optional>
+#include <string_view>
 #include <tuple>
 
 #include <tbb/parallel_for.h>
@@ -257,7 +258,7 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   };
   // Lines 9-24 for one hypothesis: both clouds in the frame whose x axis is the base's mean axis
   // direction, each cut to the other's bounds, then the refinement on that overlap only.
-  auto run_trial = [&](const Eigen::Isometry3d& T_init, std::optional<double> known_quality_init) {
+  auto run_trial = [&](const Eigen::Isometry3d& T_init, std::optional<double> known_quality_init, const IcpConfig& icp) {
     Trial t;
     t.T_init = T_init;
     std::vector<Eigen::Vector3d> xn;
@@ -318,9 +319,15 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   };
 
   // known_quality_init: the seed's score when the screening already computed it.
-  auto run = [&](const Eigen::Isometry3d& T_init, std::optional<double> known_quality_init = std::nullopt) {
+  // ICP from no motion either converges within a few iterations (the scans barely moved) or slides
+  // along a tube to the cap; where it stops there it is the same competitor, so it gets a third of the
+  // iterations (on the 150k-point bench pair it was half of the refinement's time at the full cap).
+  IcpConfig icp_identity = icp;
+  icp_identity.max_iterations = std::max(5, icp.max_iterations / 3);
+  auto run = [&](const Eigen::Isometry3d& T_init, std::optional<double> known_quality_init = std::nullopt,
+                 bool identity = false) {
     const auto t_trial = std::chrono::steady_clock::now();
-    Trial t = run_trial(T_init, known_quality_init);
+    Trial t = run_trial(T_init, known_quality_init, identity ? icp_identity : icp);
     t.time_ms = ms_since(t_trial);
     return t;
   };
@@ -440,7 +447,9 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // the other seeds only when that round leaves a doubt (see FusionConfig).
   std::vector<Trial> trials(seeds.size());
   auto refine_seeds = [&](std::size_t from, std::size_t to) {
-    tbb::parallel_for(from, to, std::size_t{1}, [&](std::size_t k) { trials[k] = run(seeds[k].first, seeds[k].second); });
+    tbb::parallel_for(from, to, std::size_t{1}, [&](std::size_t k) {
+      trials[k] = run(seeds[k].first, seeds[k].second, std::string_view(sources[k]) == "identity");
+    });
   };
   // The judge: the surface fit less the free-space violations (both in [0, 1]); a failed trial -1.
   auto judge_score = [&](const Trial& t) {

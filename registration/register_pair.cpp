@@ -232,6 +232,8 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
       r.runner_up = f.runner_up;
       r.free_space = f.hypothesis_chosen < f.trials.size() ? f.trials[f.hypothesis_chosen].free_space : -1.0;
       r.refine_ms = f.refine_ms;
+      r.features_ms = f.features_ms;
+      r.features_status = f.features_status;
       if (f.refine.iterations > 0) {
         r.refine = f.refine;
         r.degeneracy = f.degeneracy;
@@ -288,7 +290,9 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
         const double q_other = r.registered ? check.fit(r.T_base_new) : 0.0;
         AxisResult b = r.base_axis, n = r.new_axis;
         b.status = n.status = AxisStatus::ok;
-        FusionResult f = register_fusion(base, b, cloud_new, n, fc, priors);
+        FusionConfig weak_fc = fc;  // the other sources were judged in the first call
+        weak_fc.feature_hypotheses = weak_fc.identity_hypothesis = false;
+        FusionResult f = register_fusion(base, b, cloud_new, n, weak_fc, priors);
         if (f.registered() && f.slide.registered()) {
           const double q_fusion = check.fit(f.T_base_new);
           if (q_fusion > q_other) {

@@ -79,6 +79,8 @@ struct PairResult {
   double thin_ms = 0.0;      ///< thinning (thin_scan), the slower of the two scans
   AxisTimings axis_timings;  ///< summed over the scans whose axis was detected here (none when passed in)
   double refine_ms = 0.0;    ///< fusion: overlap, refinement and verification of every hypothesis
+  double features_ms = 0.0;  ///< fusion: the feature hypotheses (beside the slide images)
+  std::string features_status;  ///< fusion: the feature source's status ("off" when disabled)
 };
 
 /// Registers `cloud_new` to `base`. Precomputed axes may be passed (mapping detects each scan's axis
