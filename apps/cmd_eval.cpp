@@ -88,7 +88,7 @@ Command add_eval_command(CLI::App& root) {
             const auto est = io::read_poses(opt->est);
             const auto gt = io::read_poses(opt->gt);
             std::vector<std::string> files;
-            if (!opt->scans.empty()) files = resolve_scan_inputs({opt->scans});
+            if (!opt->scans.empty()) files = resolve_scan_inputs({opt->scans}).files;
             json e = evaluate_json(est, gt, files);
             if (opt->json) {
               e["est"] = opt->est;

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// `slidemap map INPUT... --out DIR`: registers a whole scan sequence, chains (and optionally closes
+// `slidemap map INPUT... --out DIR` (or `--list`): registers a whole scan sequence, chains (and optionally closes
 // loops in) the trajectory, and writes poses, the merged map, its images and a report. Checkpoints
 // after every registration; --resume continues an interrupted run.
 #include <unistd.h>
@@ -23,7 +23,7 @@
 #include "geometry/io/map_writer.hpp"
 #include "geometry/io/png.hpp"
 #include "geometry/io/poses.hpp"
-#include "geometry/io/threedtk.hpp"
+#include "geometry/io/scan_listing.hpp"
 #include "geometry/transform.hpp"
 #include "mapping/map_render.hpp"
 #include "slidemap_version.hpp"
@@ -79,11 +79,9 @@ EdgeRecord edge_from_json(const json& j, const std::string& subject) {
   return e;
 }
 
-bool is_cloud_file(const fs::path& p) {
-  std::string ext = p.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-  return ext == ".pcd" || ext == ".ply" || ext == ".xyz" || ext == ".txt" || ext == ".csv" || ext == ".pts" || ext == ".3d";
-}
+// The files `slidemap map` writes that a folder listing could take for scans (the others are
+// excluded by name or content anyway): never inputs when they are in the --out folder.
+const std::vector<std::string> kMapOutputClouds = {"map.ply", "map.pcd"};
 
 PairMethod parse_method(const std::string& m) {
   if (m == "icp") return PairMethod::Icp;
@@ -137,35 +135,55 @@ class Progress {
   std::size_t new_done_ = 0;
 };
 
+// Says which files of the input folder are not mapped, and why (all of them in report.json).
+void print_ignored(const std::string& label, const std::vector<io::IgnoredFile>& ignored) {
+  constexpr std::size_t kShown = 20;
+  for (std::size_t i = 0; i < ignored.size() && i < kShown; ++i)
+    std::cerr << "slidemap " << label << ": ignored " << ignored[i].path << ": " << ignored[i].reason << "\n";
+  if (ignored.size() > kShown) std::cerr << "slidemap " << label << ": ... and " << ignored.size() - kShown << " more ignored files\n";
+}
+
 }  // namespace
 
-std::vector<std::string> resolve_scan_inputs(const std::vector<std::string>& inputs) {
+ScanInputs resolve_scan_inputs(const std::vector<std::string>& inputs, const std::string& glob, const std::string& out) {
   if (inputs.empty()) throw Error("map", "no input given");
-  std::vector<std::string> files;
+  ScanInputs r;
   if (inputs.size() == 1 && fs::is_directory(inputs[0])) {
-    const fs::path dir = inputs[0];
-    bool threedtk = false;
-    for (const auto& e : fs::directory_iterator(dir)) {
-      const std::string f = e.path().filename().string();
-      if (e.is_regular_file() && f.rfind("scan", 0) == 0 && e.path().extension() == ".3d") threedtk = true;
+    io::ScanListingConfig listing;
+    listing.glob = glob;
+    listing.output_folder = out;
+    listing.output_names = kMapOutputClouds;
+    io::ScanListing l = io::list_scan_folder(inputs[0], listing);
+    r.files = std::move(l.scans);
+    r.ignored = std::move(l.ignored);
+    if (r.files.empty()) {
+      std::string why = glob.empty() ? "no point cloud files in this folder" : "no point cloud files in this folder match --glob '" + glob + "'";
+      if (!r.ignored.empty()) why += " (" + std::to_string(r.ignored.size()) + " file" + (r.ignored.size() == 1 ? "" : "s") + " ignored, e.g. " +
+                                     fs::path(r.ignored[0].path).filename().string() + ": " + r.ignored[0].reason + ")";
+      throw Error(inputs[0], why);
     }
-    if (threedtk) {
-      for (const auto& s : io::list_3dtk_folder(dir.string())) files.push_back(s.scan_path);
-    } else {
-      for (const auto& e : fs::directory_iterator(dir))
-        if (e.is_regular_file() && is_cloud_file(e.path())) files.push_back(e.path().string());
-      std::sort(files.begin(), files.end());
-    }
-    if (files.empty()) throw Error(inputs[0], "no point cloud files in this folder");
-  } else {
-    for (const auto& f : inputs) {
-      if (fs::is_directory(f)) throw Error(f, "is a folder: give one folder, or a list of files");
-      if (!fs::exists(f)) throw Error(f, "no such file");
-      io::format_from_path(f);  // throws for an unknown extension
-      files.push_back(f);
-    }
+    return r;
   }
-  return files;
+  if (!glob.empty()) throw Error("--glob", "selects files of a folder: give one folder as INPUT");
+  for (const auto& f : inputs) {
+    if (fs::is_directory(f)) throw Error(f, "is a folder: give one folder, or a list of files");
+    if (io::is_scan_list_path(f)) {
+      for (auto& s : io::read_scan_list(f)) r.files.push_back(std::move(s));
+      continue;
+    }
+    if (!fs::exists(f)) throw Error(f, "no such file");
+    io::format_from_path(f);  // throws for an unknown extension
+    r.files.push_back(f);
+  }
+  std::error_code ec;
+  if (!out.empty() && fs::is_directory(out, ec))
+    for (const auto& f : r.files) {
+      const fs::path p(f);
+      if (fs::equivalent(p.parent_path().empty() ? fs::path(".") : p.parent_path(), out, ec) &&
+          std::find(kMapOutputClouds.begin(), kMapOutputClouds.end(), p.filename().string()) != kMapOutputClouds.end())
+        throw Error(f, "is an output of slidemap map in the --out folder: outputs are never read as input");
+    }
+  return r;
 }
 
 MapRunSummary run_map(const MapRunOptions& o) {
@@ -182,8 +200,11 @@ MapRunSummary run_map(const MapRunOptions& o) {
   if (!(o.map_voxel_m > 0.0)) throw Error("--map-voxel", "must be positive");
 
   MapRunSummary summary;
-  summary.files = resolve_scan_inputs(o.inputs);
+  ScanInputs inputs = resolve_scan_inputs(o.inputs, o.glob, o.out);
+  summary.files = std::move(inputs.files);
+  summary.ignored = std::move(inputs.ignored);
   const std::size_t n = summary.files.size();
+  print_ignored(o.label, summary.ignored);
   if (fs::exists(o.out) && !fs::is_directory(o.out)) throw Error(o.out, "exists and is not a folder");
   fs::create_directories(o.out);
   const fs::path out(o.out);
@@ -241,6 +262,9 @@ MapRunSummary run_map(const MapRunOptions& o) {
   report["slidemap_version"] = SLIDEMAP_VERSION;
   report["scans"] = n;
   report["files"] = summary.files;
+  json ignored = json::array();
+  for (const auto& f : summary.ignored) ignored.push_back({{"path", f.path}, {"reason", f.reason}});
+  report["ignored_inputs"] = ignored;
   report["method"] = o.method;
   report["last_k"] = o.last_k;
   report["loop_closure"] = o.loop_closure;
@@ -265,6 +289,8 @@ MapRunSummary run_map(const MapRunOptions& o) {
         max_shift = std::max(max_shift, (r.T_world[i].translation() - r.T_world_odometry[i].translation()).norm());
       report["pose_graph"] = {{"initial_cost", r.graph->initial_cost}, {"final_cost", r.graph->final_cost},
                               {"iterations", r.graph->iterations}, {"converged", r.graph->converged},
+                              {"message", r.graph->message}, {"linear_solver", r.graph->linear_solver},
+                              {"time_s", r.graph->seconds},
                               {"max_pose_shift_m", max_shift},
                               {"drift_closure_m", (r.T_world_odometry.back().translation() - r.T_world.back().translation()).norm()}};
     }
@@ -284,8 +310,16 @@ MapRunSummary run_map(const MapRunOptions& o) {
 Command add_map_command(CLI::App& root) {
   auto opt = std::make_shared<MapRunOptions>();
   CLI::App* app = root.add_subcommand("map", "Map a scan sequence: poses, merged map, top/side images, report");
-  app->add_option("INPUT", opt->inputs, "A folder of point cloud files (sorted by name), a 3DTK folder, or files in order")->required();
-  app->add_option("--out", opt->out, "Output folder")->required();
+  app->add_option("INPUT", opt->inputs,
+                  "A folder (its point cloud files, sorted naturally; poses, matrices and notes are ignored, see docs/formats.md), "
+                  "a 3DTK folder, files in order, or a list file (.lst/.list: one path a line, relative to the list)")
+      ->required();
+  CLI::Option_group* output = app->add_option_group("output", "--out, --list or both");
+  output->add_option("--out", opt->out, "Output folder");
+  output->add_flag("--list", opt->list_only,
+                   "Print the scans that would be mapped, in order (stdout), and the ignored files (stderr), then exit");
+  output->require_option(1, 2);
+  app->add_option("--glob", opt->glob, "With a folder: map only the files whose names match PATTERN (* ? [...])");
   app->add_option("--method", opt->method, "icp | slide | fusion | fusion-ndt")
       ->check(CLI::IsMember({"icp", "slide", "fusion", "fusion-ndt"}))
       ->capture_default_str();
@@ -301,6 +335,12 @@ Command add_map_command(CLI::App& root) {
       ->capture_default_str();
   app->add_option("--map-voxel", opt->map_voxel_m, "Voxel size of the merged map (m)")->capture_default_str();
   return {app, [opt] {
+            if (opt->list_only) {
+              const ScanInputs in = resolve_scan_inputs(opt->inputs, opt->glob, opt->out);
+              print_ignored(opt->label, in.ignored);
+              for (const auto& f : in.files) std::cout << f << "\n";
+              return kExitOk;
+            }
             run_map(*opt);
             return kExitOk;
           }};

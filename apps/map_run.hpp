@@ -6,13 +6,16 @@
 #include <string>
 #include <vector>
 
+#include "geometry/io/scan_listing.hpp"
 #include "mapping/mapper.hpp"
 
 namespace slidemap::app {
 
 struct MapRunOptions {
-  std::vector<std::string> inputs;  ///< a folder, a 3DTK folder, or files
+  std::vector<std::string> inputs;  ///< a folder, a 3DTK folder, files, or list files (.lst/.list)
+  std::string glob;                 ///< with a folder: only file names matching this
   std::string out;
+  bool list_only = false;           ///< `--list`: print the scans and the ignored files, map nothing
   std::string method = "fusion";    ///< icp | slide | fusion | fusion-ndt
   std::string config;               ///< JSON settings file
   std::vector<std::string> settings;
@@ -26,14 +29,23 @@ struct MapRunOptions {
 
 struct MapRunSummary {
   std::vector<std::string> files;
+  std::vector<io::IgnoredFile> ignored;  ///< files of the input folder that are not scans, with reasons
   MapResult result;
   double seconds = 0.0;
   std::size_t reused = 0;           ///< registrations taken from the checkpoint
 };
 
-/// The scan files of `inputs`: a folder gives its point cloud files sorted by name (a 3DTK folder its
-/// scanNNN.3d sorted by NNN); files are taken in the order given. Throws slidemap::Error when empty.
-std::vector<std::string> resolve_scan_inputs(const std::vector<std::string>& inputs);
+struct ScanInputs {
+  std::vector<std::string> files;        ///< the scans, in mapping order
+  std::vector<io::IgnoredFile> ignored;  ///< a folder's files that are not scans, with reasons
+};
+
+/// The scan files of `inputs`: one folder gives its scans (io::list_scan_folder: point cloud files,
+/// not pose/matrix/notes files, sorted naturally, only those matching `glob` when it is set; a 3DTK
+/// folder its scanNNN.3d by NNN); files and list files (.lst/.list) are taken in the order given.
+/// The map's own output clouds in the `out` folder are never inputs. Throws slidemap::Error when
+/// there is no scan, a file is missing, or `glob` is given without a folder.
+ScanInputs resolve_scan_inputs(const std::vector<std::string>& inputs, const std::string& glob = "", const std::string& out = "");
 
 /// Maps, writes every output into options.out, and returns the result.
 MapRunSummary run_map(const MapRunOptions& options);

@@ -80,3 +80,12 @@ if(TARGET slidemap_registration AND TARGET slidemap_simulation)
     set_tests_properties(bench_length_smoke PROPERTIES TIMEOUT 300)
   endif()
 endif()
+
+# ---- pose graph at scale (issue 22) -------------------------------------------------------------
+if(TARGET slidemap_mapping)
+  # slidemap-bench-pose-graph: the synthetic 10,000-pose graph with 5% wrong edges, timed and checked.
+  add_executable(slidemap-bench-pose-graph bench_pose_graph.cpp)
+  target_include_directories(slidemap-bench-pose-graph PRIVATE ${SLIDEMAP_INCLUDE_ROOT})
+  target_link_libraries(slidemap-bench-pose-graph PRIVATE slidemap_mapping CLI11::CLI11 nlohmann_json::nlohmann_json)
+  set_target_properties(slidemap-bench-pose-graph PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+endif()

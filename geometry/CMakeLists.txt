@@ -23,5 +23,6 @@ add_library(slidemap_io
   io/cloud_io.cpp
   io/png.cpp
   io/map_writer.cpp
+  io/scan_listing.cpp
 )
 target_link_libraries(slidemap_io PUBLIC slidemap_geometry)

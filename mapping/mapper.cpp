@@ -252,7 +252,7 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
   std::vector<PoseGraphEdge> graph;
   auto add = [&](const EdgeRecord& e, double scale) {
     const double q = std::clamp(e.quality, 0.1, 1.0);
-    graph.push_back({e.base, e.scan, e.T_base_scan, config.sigma_translation_m * scale / q, config.sigma_rotation_rad * scale / q});
+    graph.push_back({e.base, e.scan, e.T_base_scan, config.sigma_translation_m * scale / q, config.sigma_rotation_rad * scale / q, std::nullopt});
   };
   for (const auto& e : out.edges) {
     if (e.loop) continue;
@@ -263,7 +263,7 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
   }
   for (std::size_t i = 1; i < n; ++i)
     if (out.scan_status[i] == "fallback")
-      graph.push_back({i - 1, i, T[i - 1].inverse() * T[i], 2.0, 0.3});
+      graph.push_back({i - 1, i, T[i - 1].inverse() * T[i], 2.0, 0.3, std::nullopt});
   // Closures constrain where a scan is far more than how it is turned: across a revisit the two
   // scans often face opposite ways and share little of the hull, and roll is the tube's weak
   // direction (measured: a closure 4 cm right in position was 3.8 deg off in rotation). Their

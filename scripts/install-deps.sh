@@ -8,6 +8,8 @@ packages=(
   libcgal-dev libgmp-dev libmpfr-dev libeigen3-dev libboost-dev
   libopenmesh-dev libnanoflann-dev libtbb-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev
+  # mapping: the pose graph solver
+  libceres-dev
   # tests: PCL's and Open3D's own readers/writers for round trips, matplotlib for figures
   pcl-tools python3-open3d python3-matplotlib python3-numpy
   # fuzzing: clang with libFuzzer and the sanitizer runtime

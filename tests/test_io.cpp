@@ -1,8 +1,9 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // geometry/io: readers against fixtures written by PCL and Open3D (values from an independent oracle,
 // tests/data/expected.json, made by tests/data/make_fixtures.sh), hand-made edge cases, writers read
-// back by PCL and Open3D, LZF, pose files, 3DTK, and every bad-input case through the library and the
-// `slidemap` command.
+// back by PCL and Open3D, LZF, pose files, 3DTK, which files of a folder are scans (natural order,
+// pose/matrix/notes files ignored with reasons, --glob, list files, the output folder), and every
+// bad-input case through the library and the `slidemap` command.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -13,7 +14,9 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <random>
 #include <sstream>
 
@@ -24,6 +27,7 @@
 #include "geometry/io/pcd.hpp"
 #include "geometry/io/ply.hpp"
 #include "geometry/io/poses.hpp"
+#include "geometry/io/scan_listing.hpp"
 #include "geometry/io/threedtk.hpp"
 #include "geometry/transform.hpp"
 
@@ -732,6 +736,156 @@ TEST(BadInput, CorruptLzfStream) {
   csize /= 2;
   std::memcpy(bad.data() + hdr, &csize, 4);
   expect_error(t.write("corrupt2.pcd", bad), "corrupt LZF stream");
+}
+
+// A folder as a user has it: scans beside a KITTI poses file, a registration's 4x4 and notes.
+struct ScanFolder {
+  TempDir t;
+  ScanFolder() {
+    PointCloud c;
+    c.points = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+    for (const char* name : {"scan_2.pcd", "scan_10.pcd", "scan_1.pcd"}) write_cloud(t.file(name), c);
+    t.write("poses.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 1 0 1 0 0 0 0 1 0\n1 0 0 2 0 1 0 0 0 0 1 0\n");
+    t.write("relative.txt", "1 0 0 0.5\n0 1 0 0\n0 0 1 0\n0 0 0 1\n");
+    t.write("notes.md", "# scans of the hall\n");
+  }
+  std::string name(const std::string& path) const { return fs::path(path).filename().string(); }
+  std::vector<std::string> names(const std::vector<std::string>& paths) const {
+    std::vector<std::string> n;
+    for (const auto& p : paths) n.push_back(name(p));
+    return n;
+  }
+  std::map<std::string, std::string> ignored(const ScanListing& l) const {
+    std::map<std::string, std::string> m;
+    for (const auto& f : l.ignored) m[name(f.path)] = f.reason;
+    return m;
+  }
+};
+
+TEST(ScanListing, NaturalOrderAndIgnoredFilesWithReasons) {
+  ScanFolder f;
+  const ScanListing l = list_scan_folder(f.t.path().string());
+  EXPECT_EQ(f.names(l.scans), (std::vector<std::string>{"scan_1.pcd", "scan_2.pcd", "scan_10.pcd"}));
+  const auto ignored = f.ignored(l);
+  ASSERT_EQ(ignored.size(), 3u);
+  EXPECT_NE(ignored.at("poses.txt").find("pose"), std::string::npos) << ignored.at("poses.txt");
+  EXPECT_NE(ignored.at("relative.txt").find("relative"), std::string::npos) << ignored.at("relative.txt");
+  EXPECT_NE(ignored.at("notes.md").find("not a point cloud extension (.md)"), std::string::npos) << ignored.at("notes.md");
+  // The content rule, for files whose names say nothing: copies of the two under other names are
+  // still recognised, as are TUM poses, a timestamp list, an empty file and a PLY that is not one.
+  EXPECT_EQ(not_a_scan(f.t.write("trajectory.txt", bytes_of(f.t.file("poses.txt")))), "KITTI poses: every line has 12 numbers (a 3x4 matrix a line)");
+  EXPECT_EQ(not_a_scan(f.t.write("T_base_scan.csv", "1,0,0,0.5\n0,1,0,0\n0,0,1,0\n0,0,0,1\n")), "a 4x4 matrix: 4 lines of 4 numbers");
+  EXPECT_EQ(not_a_scan(f.t.write("flat.txt", "1 0 0 0.5 0 1 0 0 0 0 1 0 0 0 0 1\n")), "4x4 matrices: every line has 16 numbers");
+  EXPECT_EQ(not_a_scan(f.t.write("tum.txt", "# t x y z qx qy qz qw\n0 1 2 3 0 0 0 1\n1 1 2 3 0 0 0.6 0.8\n")),
+            "TUM poses: every line has 8 numbers ending in a unit quaternion");
+  EXPECT_EQ(not_a_scan(f.t.write("stamps.txt", "0.1\n0.2\n0.3\n")), "not a point list: its first data line has 1 value (x y z needs 3)");
+  EXPECT_EQ(not_a_scan(f.t.write("empty.pcd", "")), "an empty file");
+  EXPECT_NE(not_a_scan(f.t.write("fake.ply", "solid cube\n"))->find("not a PLY file"), std::string::npos);
+  EXPECT_NE(not_a_scan(f.t.write("fake.pcd", "hello\n"))->find("not a PCD file"), std::string::npos);
+  EXPECT_EQ(not_a_scan(f.t.write(".scan_3.pcd.tmp.pcd", "x")), "a hidden file");
+  EXPECT_EQ(not_a_scan(f.t.write("scan_3.pose", "0 0 0\n0 0 0\n")), "a 3DTK pose file (.pose)");
+  // Point lists stay scans: 4 lines of 3, 5 lines of 4 (not a matrix), a CSV with a header, a PTS count.
+  EXPECT_EQ(not_a_scan(f.t.write("four.xyz", "0 0 0\n1 0 0\n0 1 0\n0 0 1\n")), std::nullopt);
+  EXPECT_EQ(not_a_scan(f.t.write("five.txt", "0 0 0 1\n1 0 0 1\n0 1 0 1\n0 0 1 1\n1 1 1 1\n")), std::nullopt);
+  EXPECT_EQ(not_a_scan(f.t.write("header.csv", "x,y,z,intensity\n0,0,0,1\n1,0,0,1\n0,1,0,1\n0,0,1,1\n")), std::nullopt);
+  EXPECT_EQ(not_a_scan(f.t.write("count.pts", "3\n0 0 0 1 2 3 4\n1 0 0 1 2 3 4\n0 1 0 1 2 3 4\n")), std::nullopt);
+  EXPECT_EQ(not_a_scan(f.t.file("scan_1.pcd")), std::nullopt);
+  // The folder again: the new point lists are scans, in natural order; everything else is reported.
+  const ScanListing all = list_scan_folder(f.t.path().string());
+  EXPECT_EQ(f.names(all.scans), (std::vector<std::string>{"count.pts", "five.txt", "four.xyz", "header.csv", "scan_1.pcd",
+                                                          "scan_2.pcd", "scan_10.pcd"}));
+  EXPECT_EQ(all.ignored.size(), 13u);
+
+  EXPECT_TRUE(natural_less("scan_2", "scan_10"));
+  EXPECT_FALSE(natural_less("scan_10", "scan_2"));
+  EXPECT_TRUE(natural_less("Scan_9.pcd", "scan_10.pcd"));
+  EXPECT_TRUE(natural_less("scan_010", "scan_10"));  // equal numbers: byte order decides
+  EXPECT_TRUE(natural_less("a", "a1"));
+  EXPECT_THROW(list_scan_folder(f.t.file("missing")), Error);
+  EXPECT_THROW(list_scan_folder(f.t.file("scan_1.pcd")), Error);
+}
+
+TEST(ScanListing, GlobListFileAndOutputFolder) {
+  ScanFolder f;
+  const std::string dir = f.t.path().string();
+  ScanListingConfig glob;
+  glob.glob = "scan_1*";
+  const ScanListing g = list_scan_folder(dir, glob);
+  EXPECT_EQ(f.names(g.scans), (std::vector<std::string>{"scan_1.pcd", "scan_10.pcd"}));
+  EXPECT_EQ(f.ignored(g).at("scan_2.pcd"), "does not match the glob 'scan_1*'");
+
+  // A list file: its order, paths relative to the list's folder, comments and blanks skipped.
+  fs::create_directories(f.t.path() / "lists");
+  const std::string lst = f.t.write("lists/three.lst", "# the way back\n../scan_10.pcd\n\n  ../scan_1.pcd  \r\n" + f.t.file("scan_2.pcd") + "\n");
+  EXPECT_EQ(read_scan_list(lst), (std::vector<std::string>{f.t.file("scan_10.pcd"), f.t.file("scan_1.pcd"), f.t.file("scan_2.pcd")}));
+  EXPECT_TRUE(is_scan_list_path(lst));
+  EXPECT_TRUE(is_scan_list_path("a/b.LIST"));
+  EXPECT_FALSE(is_scan_list_path("a/b.txt"));
+  try {
+    read_scan_list(f.t.write("lists/bad.lst", "../scan_1.pcd\n../scan_99.pcd\n"));
+    ADD_FAILURE() << "no error for a missing scan";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.subject(), f.t.file("lists/bad.lst"));
+    EXPECT_NE(e.reason().find("line 2: no such file"), std::string::npos) << e.reason();
+  }
+  EXPECT_THROW(read_scan_list(f.t.write("lists/notes.lst", "../notes.md\n")), Error);
+  EXPECT_THROW(read_scan_list(f.t.write("lists/empty.lst", "# nothing\n")), Error);
+
+  // The output folder: a subfolder that is it is reported as such; when the folder itself is the
+  // output folder, the map's own clouds in it are not scans.
+  fs::create_directories(f.t.path() / "out");
+  write_cloud(f.t.file("out/map.pcd"), read_cloud(f.t.file("scan_1.pcd")).cloud);
+  write_cloud(f.t.file("map.pcd"), read_cloud(f.t.file("scan_1.pcd")).cloud);
+  ScanListingConfig out;
+  out.output_folder = f.t.file("out");
+  out.output_names = {"map.ply", "map.pcd"};
+  const ScanListing o = list_scan_folder(dir, out);
+  EXPECT_EQ(f.ignored(o).at("out"), "the output folder");
+  EXPECT_EQ(f.names(o.scans), (std::vector<std::string>{"map.pcd", "scan_1.pcd", "scan_2.pcd", "scan_10.pcd"}));
+  out.output_folder = dir;
+  const ScanListing same = list_scan_folder(dir, out);
+  EXPECT_EQ(f.names(same.scans), (std::vector<std::string>{"scan_1.pcd", "scan_2.pcd", "scan_10.pcd"}));
+  EXPECT_EQ(f.ignored(same).at("map.pcd"), "an output of this run (this folder is the output folder)");
+}
+
+// The same through `slidemap map --list`: the scans in mapping order on stdout, every ignored file
+// with its reason on stderr; --glob, a list file, and --out's own outputs.
+TEST(ScanListing, MapCommandListsScansAndSaysWhatItIgnored) {
+  ScanFolder f;
+  const std::string dir = f.t.path().string();
+  CmdResult r = slidemap_cli("map '" + dir + "' --list");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const std::string s1 = f.t.file("scan_1.pcd"), s2 = f.t.file("scan_2.pcd"), s10 = f.t.file("scan_10.pcd");
+  EXPECT_NE(r.output.find(s1 + "\n" + s2 + "\n" + s10 + "\n"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("ignored " + f.t.file("poses.txt") + ": named like a pose"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("ignored " + f.t.file("relative.txt") + ": named like"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("ignored " + f.t.file("notes.md") + ": not a point cloud extension"), std::string::npos) << r.output;
+
+  r = slidemap_cli("map '" + dir + "' --glob 'scan_1*' --list");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find(s1 + "\n" + s10 + "\n"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find(s2 + "\n"), std::string::npos) << r.output;
+  r = slidemap_cli("map '" + dir + "' --glob 'nothing*' --list");
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find("no point cloud files in this folder match --glob 'nothing*'"), std::string::npos) << r.output;
+  r = slidemap_cli("map '" + s1 + "' --glob 'scan*' --list");
+  EXPECT_EQ(r.code, 1) << r.output;
+
+  const std::string lst = f.t.write("back.list", "scan_10.pcd\nscan_2.pcd\n");
+  r = slidemap_cli("map '" + lst + "' --list");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find(s10 + "\n" + s2 + "\n"), std::string::npos) << r.output;
+
+  // --out is this folder, holding a previous run's map: never an input, in a listing or by name.
+  write_cloud(f.t.file("map.pcd"), read_cloud(s1).cloud);
+  r = slidemap_cli("map '" + dir + "' --out '" + dir + "' --list");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("ignored " + f.t.file("map.pcd") + ": an output of this run"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find(f.t.file("map.pcd") + "\n"), std::string::npos) << r.output;
+  r = slidemap_cli("map '" + s1 + "' '" + f.t.file("map.pcd") + "' --out '" + dir + "' --list");
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find("outputs are never read as input"), std::string::npos) << r.output;
+  EXPECT_EQ(slidemap_cli("map '" + dir + "'").code, 2);  // neither --out nor --list
 }
 
 TEST(Cli, UsageErrorsExit2AndHelp) {

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // mapping: evaluation against hand-computed values, the pose graph against a known trajectory with a
-// wrong closure, whole-sequence mapping of a short simulated tunnel (ATE with and without loop
+// wrong closure, an information-weighted mean and a 10,000-pose graph with 5% wrong edges (truth and
+// least-squares oracles), whole-sequence mapping of a short simulated tunnel (ATE with and without loop
 // closure), resume after a kill, the PNG encoder's checksums, and clean errors on bad input.
 #include <gtest/gtest.h>
 
@@ -27,6 +28,7 @@
 #include "mapping/evaluation.hpp"
 #include "mapping/mapper.hpp"
 #include "mapping/pose_graph.hpp"
+#include "mapping/synthetic_graph.hpp"
 
 namespace fs = std::filesystem;
 using namespace slidemap;
@@ -136,11 +138,11 @@ TEST(PoseGraph, ClosesLoopAndRejectsWrongClosure) {
   const Eigen::Isometry3d bias = make_isometry(0, 0, 0.03, {0.02, 0, 0});
   for (int i = 1; i < 16; ++i) {
     const Eigen::Isometry3d Z = truth[i - 1].inverse() * truth[i] * bias;
-    edges.push_back({std::size_t(i - 1), std::size_t(i), Z, 0.05, 0.02});
+    edges.push_back({std::size_t(i - 1), std::size_t(i), Z, 0.05, 0.02, std::nullopt});
     odo.push_back(odo.back() * Z);
   }
-  edges.push_back({0, 15, truth[0].inverse() * truth[15], 0.05, 0.02});                      // true closure
-  edges.push_back({2, 10, make_isometry(0, 0, 0.5, {3, 1, 0}), 0.05, 0.02});                 // wrong closure
+  edges.push_back({0, 15, truth[0].inverse() * truth[15], 0.05, 0.02, std::nullopt});  // true closure
+  edges.push_back({2, 10, make_isometry(0, 0, 0.5, {3, 1, 0}), 0.05, 0.02, std::nullopt});  // wrong closure
   const double drift_before = (odo[15].translation() - truth[15].translation()).norm();
   const PoseGraphResult r = optimize_pose_graph(odo, edges);
   // The oracle: least squares on the graph without the wrong closure.
@@ -157,8 +159,97 @@ TEST(PoseGraph, ClosesLoopAndRejectsWrongClosure) {
   EXPECT_GT(r.edge_weights[15], 0.2);
   EXPECT_NEAR((r.T_world[0].translation() - odo[0].translation()).norm(), 0.0, 1e-6);  // the gauge holds
 
-  std::vector<PoseGraphEdge> bad{{0, 99, Eigen::Isometry3d::Identity(), 0.05, 0.02}};
+  std::vector<PoseGraphEdge> bad{{0, 99, Eigen::Isometry3d::Identity(), 0.05, 0.02, std::nullopt}};
   EXPECT_THROW(optimize_pose_graph(odo, bad), Error);
+}
+
+// Two measurements of where node 1 is, each precise in another direction (full, correlated
+// information matrices): least squares is the information-weighted mean, x = (I_a + I_b)^-1 (I_a z_a +
+// I_b z_b), exactly, because with pure translations the residual is linear in the position.
+TEST(PoseGraph, InformationWeightedMeanOfTwoMeasurements) {
+  Matrix6d Ia = Matrix6d::Identity() * 1e4, Ib = Ia;
+  Eigen::Matrix3d Ra = Eigen::Matrix3d::Zero(), Rb = Eigen::Matrix3d::Zero();
+  Ra.diagonal() << 1e4, 1e2, 1e3;
+  Rb.diagonal() << 1e2, 1e4, 4e3;
+  const Eigen::Matrix3d turn = Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  Ia.topLeftCorner<3, 3>() = turn * Ra * turn.transpose();  // off-diagonal terms
+  Ib.topLeftCorner<3, 3>() = Rb;
+  const Eigen::Vector3d za(1.0, 0.5, 0.1), zb(1.4, 0.0, -0.2);
+  std::vector<PoseGraphEdge> edges(2);
+  edges[0].a = edges[1].a = 0;
+  edges[0].b = edges[1].b = 1;
+  edges[0].T_a_b.translation() = za;
+  edges[1].T_a_b.translation() = zb;
+  edges[0].information = Ia;
+  edges[1].information = Ib;
+  PoseGraphConfig plain;
+  plain.loss = RobustLoss::None;
+  const PoseGraphResult r = optimize_pose_graph({at(0, 0, 0), at(3, -2, 1)}, edges, plain);
+  const Eigen::Matrix3d A = Ia.topLeftCorner<3, 3>() + Ib.topLeftCorner<3, 3>();
+  const Eigen::Vector3d expected = A.ldlt().solve(Ia.topLeftCorner<3, 3>() * za + Ib.topLeftCorner<3, 3>() * zb);
+  EXPECT_TRUE(r.converged) << r.message;
+  EXPECT_LT((r.T_world[1].translation() - expected).norm(), 1e-6);
+  EXPECT_LT(rotation_angle(r.T_world[1].linear()), 1e-6);
+  EXPECT_LT((r.T_world[0].translation()).norm(), 1e-12);  // the gauge holds
+  // The cost: 0.5 (e_a^T I_a e_a + e_b^T I_b e_b) at the answer.
+  const Eigen::Vector3d ea = expected - za, eb = expected - zb;
+  const double cost = 0.5 * (ea.dot(Ia.topLeftCorner<3, 3>() * ea) + eb.dot(Ib.topLeftCorner<3, 3>() * eb));
+  EXPECT_NEAR(r.final_cost, cost, 1e-6 * cost);
+  EXPECT_NEAR(r.edge_whitened_error[0], std::sqrt(ea.dot(Ia.topLeftCorner<3, 3>() * ea)), 1e-5);
+
+  Matrix6d not_definite = Ia;
+  not_definite(2, 2) = -1;
+  edges[0].information = not_definite;
+  EXPECT_THROW(optimize_pose_graph({at(0, 0, 0), at(3, -2, 1)}, edges, plain), Error);
+  edges[0].information.reset();
+  edges[0].sigma_rotation_rad = 0;
+  EXPECT_THROW(optimize_pose_graph({at(0, 0, 0), at(3, -2, 1)}, edges, plain), Error);
+}
+
+// The scale target: 10,000 poses on 51 laps of a circuit, 30,994 edges (each pose to the last
+// 3, and 1,000 closures to the previous lap), 5% of them replaced by wrong transforms (slid 1-5 m,
+// reversed, or turned 30-180 deg), started from the truth moved by a slow 0.3 m / 0.6 deg drift and
+// 2 cm / 0.1 deg of noise (0.47 m, 1.1 deg at worst). Oracles: the truth (every pose within 6 cm and 0.1 deg), least squares on the
+// graph without the wrong edges (the best these measurements allow: within 2 cm of it), and least
+// squares with them (metres off: the wrong edges matter). Timed by bench/bench_pose_graph.cpp.
+TEST(PoseGraph, TenThousandNodesWithFivePercentWrongEdges) {
+  const SyntheticGraph g = make_synthetic_pose_graph();
+  ASSERT_EQ(g.T_world_true.size(), 10000u);
+  EXPECT_EQ(g.sequential_edges, 29994u);
+  EXPECT_EQ(g.loop_edges, 1000u);
+  EXPECT_EQ(g.wrong_edges, std::size_t(std::llround(0.05 * double(g.edges.size()))));
+  auto worst = [](const std::vector<Eigen::Isometry3d>& T, const std::vector<Eigen::Isometry3d>& ref, double* worst_deg) {
+    double m = 0;
+    *worst_deg = 0;
+    for (std::size_t i = 0; i < T.size(); ++i) {
+      m = std::max(m, (T[i].translation() - ref[i].translation()).norm());
+      *worst_deg = std::max(*worst_deg, rotation_angle(ref[i].linear().transpose() * T[i].linear()) * 180 / M_PI);
+    }
+    return m;
+  };
+  double deg = 0;
+  EXPECT_GT(worst(g.T_world_initial, g.T_world_true, &deg), 0.3);
+  const PoseGraphResult r = optimize_pose_graph(g.T_world_initial, g.edges);
+  EXPECT_TRUE(r.converged) << r.message;
+  EXPECT_LT(worst(r.T_world, g.T_world_true, &deg), 0.06);
+  EXPECT_LT(deg, 0.1);
+  double worst_wrong_weight = 0, sum_good_weight = 0;
+  for (std::size_t k = 0; k < g.edges.size(); ++k) {
+    if (g.wrong[k]) worst_wrong_weight = std::max(worst_wrong_weight, r.edge_weights[k]);
+    else sum_good_weight += r.edge_weights[k];
+  }
+  EXPECT_LT(worst_wrong_weight, 0.01);
+  EXPECT_GT(sum_good_weight / double(g.edges.size() - g.wrong_edges), 0.3);
+
+  PoseGraphConfig plain;
+  plain.loss = RobustLoss::None;
+  std::vector<PoseGraphEdge> clean;
+  for (std::size_t k = 0; k < g.edges.size(); ++k)
+    if (!g.wrong[k]) clean.push_back(g.edges[k]);
+  const PoseGraphResult oracle = optimize_pose_graph(g.T_world_initial, clean, plain);
+  EXPECT_LT(worst(r.T_world, oracle.T_world, &deg), 0.02);
+  const PoseGraphResult ls = optimize_pose_graph(g.T_world_initial, g.edges, plain);
+  EXPECT_GT(worst(ls.T_world, g.T_world_true, &deg), 1.0);
 }
 
 TEST(Png, ChecksumsAndLayout) {
