@@ -196,6 +196,7 @@ Command add_register_command(CLI::App& root) {
               }
               out["hypotheses"] = hyps;
               out["free_space"] = r.free_space >= 0 ? json(r.free_space) : json(nullptr);
+              out["features_status"] = r.features_status;
               out["verification"] = {{"quality", r.verification_quality},
                                      {"hypotheses_tried", r.hypotheses_tried},
                                      {"hypothesis_chosen", r.hypothesis_chosen},

@@ -19,6 +19,7 @@ struct Grid {
   int width, height;
   explicit Grid(double r)
       : res(r), width(std::max(1, int(std::ceil(2 * kPi / r)))), height(std::max(1, int(std::ceil(kPi / r)))) {}
+  Grid(double r, int w, int h) : res(r), width(w), height(h) {}  ///< a grid whose size is known
   /// The pixel of direction d (any length > 0), or -1.
   long pixel(const Eigen::Vector3d& d, double* range = nullptr) const {
     const double h = std::hypot(d.x(), d.y());
@@ -93,7 +94,7 @@ RangeImage::RangeImage(const PointCloud& cloud, const RangeImageConfig& config) 
 
 float RangeImage::nearest_range(const Eigen::Vector3d& p) const {
   if (nearest_.empty()) return kInf;
-  const long k = Grid(resolution_).pixel(p - origin_);
+  const long k = Grid(resolution_, width_, height_).pixel(p - origin_);
   return k < 0 ? kInf : nearest_[std::size_t(k)];
 }
 

@@ -194,7 +194,11 @@ FusionResult register_fusion(const PointCloud& base, const AxisResult& base_axis
   // The feature source runs beside the slide images on the same thinned clouds.
   FeatureHypothesesResult features;
   auto run_features = [&] {
-    if (config.feature_hypotheses && base.size() >= 3 && cloud_new.size() >= 3) features = feature_hypotheses(base, cloud_new, config.features);
+    if (!config.feature_hypotheses || base.size() < 3 || cloud_new.size() < 3) return;
+    FeatureHypothesesConfig fc = config.features;  // one notion of "distinct" for every source
+    fc.distinct_translation_m = config.distinct_translation_m;
+    fc.distinct_rotation_deg = config.distinct_rotation_deg;
+    features = feature_hypotheses(base, cloud_new, fc);
   };
   if (radius_known)
     tbb::parallel_invoke(run_slide, run_features, [&] {

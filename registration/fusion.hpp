@@ -86,7 +86,8 @@ struct FusionConfig {
   /// Also refine and judge ICP from no motion (when no prior is given), after every other seed.
   bool identity_hypothesis = true;
   /// Feature-based hypotheses (FPFH + RANSAC, registration/feature_hypotheses.hpp), computed beside the
-  /// slide images and refined and judged after the slide seeds.
+  /// slide images and refined and judged after the slide seeds. Its distinct_* settings are taken from
+  /// this config's.
   bool feature_hypotheses = true;
   FeatureHypothesesConfig features;
   /// When the slide images give no answer (no axis, no overlap of the image sequences), refine and

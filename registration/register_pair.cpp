@@ -136,8 +136,9 @@ PairResult register_pair(const PointCloud& base_in, const PointCloud& new_in, Pa
     if (r.registered && config.verify_icp) {
       // Verified as fusion's answers are: a local minimum metres off fits the walls of a tunnel but
       // not their texture, and puts points into space the other scan saw through.
-      const PointCloud& bt = config.thin ? thin_scan(base_in, config) : base_in;
-      const PointCloud& nt = config.thin ? thin_scan(new_in, config) : new_in;
+      const std::optional<PointCloud> b_thin = thinned(base_in, config), n_thin = thinned(new_in, config);
+      const PointCloud& bt = b_thin ? *b_thin : base_in;
+      const PointCloud& nt = n_thin ? *n_thin : new_in;
       AnswerCheck check(bt, nt, median_point_spacing(bt), voxel);
       r.verification_quality = check.fit(r.T_base_new);
       r.free_space = check.free_space(r.T_base_new);
