@@ -1,5 +1,5 @@
 # apps: the `slidemap` command line.
-set(SLIDEMAP_APP_SOURCES main.cpp cmd_info.cpp cmd_convert.cpp)
+set(SLIDEMAP_APP_SOURCES main.cpp option_checks.cpp cmd_info.cpp cmd_convert.cpp)
 if(TARGET slidemap_simulation)
   list(APPEND SLIDEMAP_APP_SOURCES cmd_simulate.cpp)
 endif()

@@ -9,10 +9,12 @@
 #include <sstream>
 
 #include "apps/command.hpp"
+#include "apps/option_checks.hpp"
 #include "axis/detect_axis.hpp"
 #include "geometry/error.hpp"
 #include "geometry/io/atomic_file.hpp"
 #include "geometry/io/cloud_io.hpp"
+#include "geometry/io/utf8.hpp"
 
 namespace slidemap::app {
 
@@ -29,7 +31,7 @@ nlohmann::ordered_json vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z
 
 nlohmann::ordered_json to_json(const std::string& scan, std::size_t n_in, AxisMethod m, const AxisResult& r) {
   nlohmann::ordered_json j;
-  j["scan"] = scan;
+  j["scan"] = io::valid_utf8(scan);
   j["method"] = method_name(m);
   j["status"] = status_name(r.status);
   j["message"] = r.message;
@@ -144,16 +146,18 @@ Command add_axis_command(CLI::App& root) {
       ->excludes(json);
   app->add_option("--ply", opt->ply, "Write the axis (and branch directions) as a coloured PLY line set");
   app->add_option("--gravity", opt->gravity, "Gravity direction in the scan frame (3 numbers; default 0 0 -1)")
-      ->expected(3);
+      ->expected(3)
+      ->check(finite_in(-1e9, 1e9));
   app->add_option("--voxel", opt->voxel_m, "Working voxel size in metres (default: from the data)")
-      ->check(CLI::PositiveNumber);
+      ->check(cell_length_m());
   app->add_option("--spacing", opt->spacing_m, "Spacing of the output axis points in metres (default: radius / 4)")
-      ->check(CLI::PositiveNumber);
+      ->check(cell_length_m());
   app->add_flag("--no-branches", opt->no_branches, "Do not detect intersections");
   return {app, [opt] {
             const io::LoadedCloud loaded = io::read_cloud(opt->scan);
             AxisAssessConfig a;
             if (!opt->gravity.empty()) a.gravity = Eigen::Vector3d(opt->gravity[0], opt->gravity[1], opt->gravity[2]);
+            if (!opt->gravity.empty() && a.gravity.norm() == 0) throw UsageError("--gravity", "the vector must not be zero");
             if (opt->voxel_m > 0) a.voxel_m = opt->voxel_m;
             if (opt->spacing_m > 0) a.output_spacing_m = opt->spacing_m;
             a.detect_branches = !opt->no_branches;

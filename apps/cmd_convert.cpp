@@ -6,6 +6,7 @@
 #include <optional>
 
 #include "apps/command.hpp"
+#include "apps/option_checks.hpp"
 #include "geometry/error.hpp"
 #include "geometry/io/cloud_io.hpp"
 #include "geometry/voxel_grid.hpp"
@@ -23,7 +24,7 @@ Command add_convert_command(CLI::App& root) {
   CLI::App* app = root.add_subcommand("convert", "Convert a point cloud to PCD or PLY (by OUT's extension), optionally voxel-downsampled");
   app->add_option("IN", opt->in, "Input file (.pcd .ply .xyz .txt .csv .pts .3d)")->required();
   app->add_option("OUT", opt->out, "Output file (.pcd or .ply); written atomically")->required();
-  app->add_option("--voxel", opt->voxel, "Voxel grid downsampling with this voxel size (m)")->check(CLI::PositiveNumber);
+  app->add_option("--voxel", opt->voxel, "Voxel grid downsampling with this voxel size (m)")->check(cell_length_m());
   const std::map<std::string, VoxelMode> modes{{"center", VoxelMode::Center}, {"centroid", VoxelMode::Centroid}, {"first", VoxelMode::First}};
   app->add_option("--voxel-mode", opt->mode, "Point kept per voxel: center, centroid or first")
       ->transform(CLI::CheckedTransformer(modes, CLI::ignore_case))

@@ -11,6 +11,7 @@
 #include "geometry/error.hpp"
 #include "geometry/io/cloud_io.hpp"
 #include "geometry/io/poses.hpp"
+#include "geometry/io/utf8.hpp"
 #include "mapping/evaluation.hpp"
 #include "slidemap_version.hpp"
 
@@ -91,8 +92,8 @@ Command add_eval_command(CLI::App& root) {
             if (!opt->scans.empty()) files = resolve_scan_inputs({opt->scans}).files;
             json e = evaluate_json(est, gt, files);
             if (opt->json) {
-              e["est"] = opt->est;
-              e["gt"] = opt->gt;
+              e["est"] = io::valid_utf8(opt->est);
+              e["gt"] = io::valid_utf8(opt->gt);
               e["slidemap_version"] = SLIDEMAP_VERSION;
               std::cout << e.dump(2) << "\n";
             } else {

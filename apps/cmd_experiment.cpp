@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "apps/command.hpp"
+#include "apps/option_checks.hpp"
 #include "apps/pair_config.hpp"
 #include "experiments/experiment.hpp"
 #include "experiments/thesis.hpp"
@@ -71,6 +72,7 @@ Command add_experiment_command(CLI::App& root) {
   app->add_flag("--full", opt->full, "ablation: the full value lists (default: quick lists)");
   app->add_option("--figure-pair", opt->figure_pair, "figures: the pair the method figures are drawn from")->capture_default_str();
   app->add_option("--intersection-margin", opt->margin, "Table IV.3: widen each pair's centerline stretch by this (m) when looking for junctions")
+      ->check(finite_in(0.0, 1e3))
       ->capture_default_str();
   app->add_flag("--resume", opt->resume, "Keep the rows of an earlier results.csv in --out and run only the missing jobs");
   app->add_flag("--no-plot", opt->no_plot, "Write CSV and Markdown only (make figures later with scripts/plot_experiments.py)");

@@ -8,6 +8,7 @@
 
 #include "apps/command.hpp"
 #include "geometry/io/cloud_io.hpp"
+#include "geometry/io/utf8.hpp"
 
 namespace slidemap::app {
 
@@ -16,7 +17,7 @@ namespace {
 nlohmann::ordered_json describe_json(const std::string& path, const io::LoadedCloud& c) {
   const BoundingBox box = bounding_box(c.cloud);
   nlohmann::ordered_json j;
-  j["path"] = path;
+  j["path"] = io::valid_utf8(path);
   j["format"] = io::format_name(c.info.format);
   j["encoding"] = c.info.encoding;
   j["points"] = c.cloud.size();

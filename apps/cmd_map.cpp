@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "apps/command.hpp"
+#include "apps/option_checks.hpp"
 #include "apps/map_run.hpp"
 #include "apps/pair_config.hpp"
 #include "geometry/error.hpp"
@@ -333,7 +334,7 @@ Command add_map_command(CLI::App& root) {
   app->add_option("--icp-init", opt->icp_init, "ICP start: identity (the thesis's baseline) or velocity (constant velocity)")
       ->check(CLI::IsMember({"identity", "velocity"}))
       ->capture_default_str();
-  app->add_option("--map-voxel", opt->map_voxel_m, "Voxel size of the merged map (m)")->capture_default_str();
+  app->add_option("--map-voxel", opt->map_voxel_m, "Voxel size of the merged map (m)")->check(cell_length_m())->capture_default_str();
   return {app, [opt] {
             if (opt->list_only) {
               const ScanInputs in = resolve_scan_inputs(opt->inputs, opt->glob, opt->out);

@@ -14,6 +14,7 @@
 #include "geometry/error.hpp"
 #include "geometry/io/cloud_io.hpp"
 #include "geometry/io/poses.hpp"
+#include "geometry/io/utf8.hpp"
 #include "registration/register_pair.hpp"
 #include "slidemap_version.hpp"
 
@@ -120,8 +121,8 @@ Command add_register_command(CLI::App& root) {
             out["status"] = r.status;
             out["registered"] = r.registered;
             out["message"] = r.message;
-            out["base"] = opt->base;
-            out["new"] = opt->cloud_new;
+            out["base"] = io::valid_utf8(opt->base);
+            out["new"] = io::valid_utf8(opt->cloud_new);
             out["transform"] = matrix_json(r.T_base_new);
             json times = {{"load", load_ms}, {"thin", r.thin_ms}, {"axis", r.axis_ms},
                           {"axis_prepare", r.axis_timings.prepare_ms}, {"axis_detect", r.axis_timings.detect_ms},

@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "apps/command.hpp"
+#include "apps/option_checks.hpp"
 #include "geometry/error.hpp"
 #include "geometry/io/atomic_file.hpp"
 #include "geometry/io/cloud_io.hpp"
@@ -112,7 +113,7 @@ Command add_simulate_command(CLI::App& root) {
   app->add_option("--out", opt->out, "Output folder (created; existing files are replaced)")->required();
   app->add_option("--seed", opt->seed, "Seed for layout, texture, path and noise")->default_val(1);
   app->add_option("--scans", opt->scans, "Number of scans (default 23)")->check(CLI::Range(1, 10000));
-  app->add_option("--spacing", opt->spacing, "Distance between stops (m)")->check(CLI::Range(0.05, 50.0))->default_val(opt->spacing);
+  app->add_option("--spacing", opt->spacing, "Distance between stops (m)")->check(finite_in(0.05, 50.0))->default_val(opt->spacing);
   const std::map<std::string, sim::ScannerType> scanners{{"nod", sim::ScannerType::Nod}, {"omni", sim::ScannerType::Omni}};
   app->add_option("--scanner", opt->scanner, "nod (default; omni for hall and survey) or omni")
       ->transform(CLI::CheckedTransformer(scanners, CLI::ignore_case))
@@ -121,14 +122,15 @@ Command add_simulate_command(CLI::App& root) {
   app->add_option("--finish", opt->finish, "Tunnel wall finish: rough (default), semi or finished")
       ->transform(CLI::CheckedTransformer(finishes, CLI::ignore_case))
       ->option_text("rough|semi|finished");
-  app->add_option("--noise", opt->noise, "Range noise std at zero range (m); grows 1 mm per m")->check(CLI::Range(0.0, 0.5));
-  app->add_option("--slip", opt->slip, "Nodder encoder slip probability per pass (default 0.2)")->check(CLI::Range(0.0, 1.0));
+  app->add_option("--noise", opt->noise, "Range noise std at zero range (m); grows 1 mm per m")->check(finite_in(0.0, 0.5));
+  app->add_option("--slip", opt->slip, "Nodder encoder slip probability per pass (default 0.2)")->check(finite_in(0.0, 1.0));
   app->add_flag("--raw", opt->raw, "Keep raw points (default: 1 cm centre-point voxels)");
   app->add_flag("--forward", opt->forward, "Drive one way only (the tunnel default is up and back)");
   app->add_flag("--fiducials", opt->fiducials, "Reflective marks on the tunnel's support posts");
   app->add_option("--survey", opt->survey, "Survey point cloud for the survey world (e.g. the SubT map, unzipped)");
   app->add_option("--waypoints", opt->waypoints, "Survey drive path as x1,y1,x2,y2,... in the map frame (default: the map's principal axis)")
-      ->delimiter(',');
+      ->delimiter(',')
+      ->check(finite_in(-1e9, 1e9));
 
   return {app, [opt] {
             const std::string& wname = opt->world;

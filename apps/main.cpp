@@ -6,6 +6,7 @@
 #include <new>
 
 #include "apps/command.hpp"
+#include "apps/option_checks.hpp"
 #include "geometry/error.hpp"
 #include "slidemap_version.hpp"
 
@@ -69,6 +70,9 @@ int main(int argc, char** argv) {
   try {
     for (const auto& c : commands)
       if (c.app->parsed()) return c.run();
+  } catch (const UsageError& e) {  // a value out of range, found after parsing
+    std::cerr << "slidemap: error: " << e.what() << "\n";
+    return kExitUsage;
   } catch (const slidemap::Error& e) {
     std::cerr << "slidemap: error: " << e.what() << "\n";
     return kExitBadInput;

@@ -7,6 +7,7 @@
 #include <map>
 #include <sstream>
 
+#include "apps/option_checks.hpp"
 #include "geometry/error.hpp"
 
 namespace slidemap::app {
@@ -28,6 +29,21 @@ double as_nonneg(const json& v) {
   if (!v.is_number()) throw std::invalid_argument("expected a number");
   const double d = v.get<double>();
   if (!std::isfinite(d) || d < 0) throw std::invalid_argument("expected a finite number >= 0");
+  return d;
+}
+// A grid cell (m): 0 where the key says "0 = derived", else within [kMinCellM, kMaxCellM].
+double as_cell(const json& v, bool zero_derives) {
+  if (!v.is_number()) throw std::invalid_argument("expected a number");
+  const double d = v.get<double>();
+  if (zero_derives && d == 0) return d;
+  if (const std::string p = range_problem(d, kMinCellM, kMaxCellM); !p.empty())
+    throw std::invalid_argument(p + " (m" + (zero_derives ? "; 0 = derived from the data)" : ")"));
+  return d;
+}
+double as_fraction(const json& v, double hi) {
+  if (!v.is_number()) throw std::invalid_argument("expected a number");
+  const double d = v.get<double>();
+  if (const std::string p = range_problem(d, 0.0, hi); !p.empty()) throw std::invalid_argument(p);
   return d;
 }
 int as_int(const json& v) {
@@ -93,6 +109,11 @@ const EnumNames<FitWeighting> kFitWeighting{{{FitWeighting::Points, "points"}, {
       if (i < (lo) || i > (hi)) throw std::invalid_argument("expected an integer in [" #lo ", " #hi "]"); \
       c.field = i;                                                                                \
     }}}
+/// A grid cell length (m); DERIVES: 0 means derived from the data.
+#define SM_CELL(key, field, DERIVES) \
+  {key, {[](const PairConfig& c) { return json(c.field); }, [](PairConfig& c, const json& v) { c.field = as_cell(v, DERIVES); }}}
+#define SM_FRAC(key, field, hi) \
+  {key, {[](const PairConfig& c) { return json(c.field); }, [](PairConfig& c, const json& v) { c.field = as_fraction(v, hi); }}}
 #define SM_BOOL(key, field) \
   {key, {[](const PairConfig& c) { return json(c.field); }, [](PairConfig& c, const json& v) { c.field = as_bool(v); }}}
 #define SM_ENUM(key, field, names) \
@@ -101,9 +122,9 @@ const EnumNames<FitWeighting> kFitWeighting{{{FitWeighting::Points, "points"}, {
 const std::map<std::string, Entry>& entries() {
   static const std::map<std::string, Entry> table = {
       SM_ENUM("axis.method", axis_method, kAxisMethodNames),
-      SM_NUM("slide.images.box_spacing_m", fusion.slide.images.box_spacing_m),
-      SM_NUM("slide.images.box_length_m", fusion.slide.images.box_length_m),
-      SM_NUM("slide.images.max_radius_m", fusion.slide.images.max_radius_m),
+      SM_CELL("slide.images.box_spacing_m", fusion.slide.images.box_spacing_m, false),
+      SM_CELL("slide.images.box_length_m", fusion.slide.images.box_length_m, true),
+      SM_CELL("slide.images.max_radius_m", fusion.slide.images.max_radius_m, true),
       SM_INT("slide.images.rot_bins", fusion.slide.images.rot_bins, 4, 3600),
       SM_INT("slide.images.rad_bins", fusion.slide.images.rad_bins, 1, 1000),
       SM_NUM("slide.images.blur_per_range", fusion.slide.images.blur_per_range),
@@ -139,26 +160,26 @@ const std::map<std::string, Entry>& entries() {
       SM_BOOL("fusion.weak_axis_fallback", weak_axis_fallback),
       SM_NUM("fusion.min_fit", min_fit),
       SM_BOOL("scan.thin", thin),
-      SM_NUM("scan.thin_voxel_m", thin_voxel_m),
+      SM_CELL("scan.thin_voxel_m", thin_voxel_m, true),
       SM_ENUM("icp.method", fusion.icp.method, kIcpMethod),
       SM_INT("icp.max_iterations", fusion.icp.max_iterations, 1, 100000),
       SM_NUM("icp.max_correspondence_distance_m", fusion.icp.max_correspondence_distance_m),
       SM_BOOL("icp.coarse_to_fine", fusion.icp.coarse_to_fine),
       SM_NUM("icp.min_correspondence_distance_m", fusion.icp.min_correspondence_distance_m),
-      SM_NUM("icp.trim_fraction", fusion.icp.trim_fraction),
+      SM_FRAC("icp.trim_fraction", fusion.icp.trim_fraction, 0.9),
       SM_ENUM("icp.loss", fusion.icp.loss, kLoss),
       SM_NUM("icp.loss_scale_m", fusion.icp.loss_scale_m),
       SM_NUM("icp.translation_tolerance_m", fusion.icp.translation_tolerance_m),
       SM_NUM("icp.rotation_tolerance_rad", fusion.icp.rotation_tolerance_rad),
       SM_NUM("icp.relative_error_tolerance", fusion.icp.relative_error_tolerance),
-      SM_NUM("icp.voxel_m", icp_voxel_m),
-      SM_NUM("ndt.resolution_m", fusion.ndt.resolution_m),
-      SM_NUM("ndt.outlier_ratio", fusion.ndt.outlier_ratio),
+      SM_CELL("icp.voxel_m", icp_voxel_m, true),
+      SM_CELL("ndt.resolution_m", fusion.ndt.resolution_m, true),
+      SM_FRAC("ndt.outlier_ratio", fusion.ndt.outlier_ratio, 0.99),
       SM_INT("ndt.max_iterations", fusion.ndt.max_iterations, 1, 100000),
       SM_NUM("ndt.max_step_m", fusion.ndt.max_step_m),
       SM_ENUM("fusion.overlap", fusion.overlap, kOverlap),
       SM_NUM("fusion.overlap_sigma", fusion.overlap_sigma),
-      SM_NUM("fusion.refine_voxel_m", fusion.refine_voxel_m),
+      SM_CELL("fusion.refine_voxel_m", fusion.refine_voxel_m, true),
       SM_NUM("fusion.max_correction_m", fusion.max_correction_m),
       SM_INT("fusion.refine_hypotheses", fusion.refine_hypotheses, 0, 1000),
       SM_BOOL("fusion.refine_in_doubt_only", fusion.refine_in_doubt_only),
@@ -192,12 +213,19 @@ void flatten(const json& j, const std::string& prefix, std::vector<std::pair<std
 
 void set_pair_option(PairConfig& config, const std::string& key, const json& value, const std::string& subject) {
   const auto& table = entries();
+  // From the command line (--set, --axis-method) a bad key or value is a usage error (exit 2); from a
+  // --config file it is bad input (exit 1), naming the file.
+  const bool usage = subject.rfind("--", 0) == 0;
+  auto fail = [&](const std::string& reason) {
+    if (usage) throw UsageError(subject, reason);
+    throw Error(subject, reason);
+  };
   const auto it = table.find(key);
-  if (it == table.end()) throw Error(subject, "unknown setting '" + key + "'");
+  if (it == table.end()) fail("unknown setting '" + key + "'");
   try {
     it->second.set(config, value);
   } catch (const std::exception& e) {
-    throw Error(subject, "setting '" + key + "': " + e.what());
+    fail("setting '" + key + "': " + e.what());
   }
 }
 
@@ -222,7 +250,7 @@ void apply_pair_config_file(PairConfig& config, const std::string& path) {
 void apply_pair_settings(PairConfig& config, const std::vector<std::string>& settings) {
   for (const std::string& s : settings) {
     const auto eq = s.find('=');
-    if (eq == std::string::npos || eq == 0) throw Error("--set", "expected key=value, got '" + s + "'");
+    if (eq == std::string::npos || eq == 0) throw UsageError("--set", "expected key=value, got '" + s + "'");
     const std::string key = s.substr(0, eq), text = s.substr(eq + 1);
     json v = json::parse(text, nullptr, false);
     if (v.is_discarded()) v = text;  // a bare word: an enum name
@@ -252,8 +280,8 @@ Eigen::Vector3d parse_vector3(const std::string& text, const std::string& subjec
   Eigen::Vector3d v;
   std::string rest;
   if (!(in >> v.x() >> v.y() >> v.z()) || (in >> rest) || !v.allFinite())
-    throw Error(subject, "expected three numbers x,y,z, got '" + text + "'");
-  if (v.norm() == 0) throw Error(subject, "the vector must not be zero");
+    throw UsageError(subject, "expected three finite numbers x,y,z, got '" + text + "'");
+  if (v.norm() == 0) throw UsageError(subject, "the vector must not be zero");
   return v;
 }
 

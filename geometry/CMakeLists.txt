@@ -18,11 +18,14 @@ add_library(slidemap_io
   io/pcd.cpp
   io/ply.cpp
   io/xyz.cpp
+  io/las.cpp
+  io/ptx.cpp
   io/threedtk.cpp
   io/poses.cpp
   io/cloud_io.cpp
   io/png.cpp
   io/map_writer.cpp
   io/scan_listing.cpp
+  io/utf8.cpp
 )
 target_link_libraries(slidemap_io PUBLIC slidemap_geometry)

@@ -3,6 +3,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <string>
 #include <unordered_map>
@@ -59,6 +60,27 @@ void draw_dot(io::RgbImage& img, double x, double y, int r, std::array<std::uint
       if (a * a + b * b <= r * r) img.set(int(std::lround(x)) + a, int(std::lround(y)) + b, c[0], c[1], c[2]);
 }
 
+// A voxel's integer coordinates, whole: a packed key of fewer bits would wrap and merge voxels far
+// apart (21 bits a coordinate merged every voxel of a fine grid into a handful).
+struct VoxelKey {
+  std::int64_t x, y, z;
+  bool operator==(const VoxelKey&) const = default;
+};
+std::string shortest(double v) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
+}
+
+struct VoxelKeyHash {
+  std::size_t operator()(const VoxelKey& k) const {
+    std::uint64_t h = static_cast<std::uint64_t>(k.x) * 0x9E3779B97F4A7C15ull;
+    h ^= static_cast<std::uint64_t>(k.y) * 0xC2B2AE3D27D4EB4Full + (h << 6) + (h >> 2);
+    h ^= static_cast<std::uint64_t>(k.z) * 0x165667B19E3779F9ull + (h << 6) + (h >> 2);
+    return static_cast<std::size_t>(h ^ (h >> 29));
+  }
+};
+
 }  // namespace
 
 std::array<std::uint8_t, 3> scan_colour(std::size_t i, std::size_t n) {
@@ -80,20 +102,22 @@ std::array<std::uint8_t, 3> scan_colour(std::size_t i, std::size_t n) {
 
 io::MapCloud merge_scans(std::size_t n, const std::function<PointCloud(std::size_t)>& load,
                          const std::vector<Eigen::Isometry3d>& T_world_scan, double voxel_m) {
-  if (!(voxel_m > 0.0)) throw Error("map voxel", "must be positive");
+  if (!(voxel_m > 0.0) || !std::isfinite(voxel_m)) throw Error("map voxel", "must be a positive number of metres");
   if (T_world_scan.size() != n) throw Error("map", "pose count differs from the scan count");
   io::MapCloud out;
-  std::unordered_map<std::uint64_t, std::size_t> seen;
+  std::unordered_map<VoxelKey, std::size_t, VoxelKeyHash> seen;
+  // Voxel coordinates stay exact integers in double and in int64 up to 2^52 (no cast overflow).
+  constexpr double kMaxCoordinate = 4503599627370496.0;
   for (std::size_t i = 0; i < n; ++i) {
     const PointCloud scan = load(i);
     const auto colour = scan_colour(i, n);
     for (const auto& p : scan.points) {
       const Eigen::Vector3d w = T_world_scan[i] * p.cast<double>();
       const Eigen::Vector3d v = (w / voxel_m).array().floor();
-      // 21 bits per axis (+/- 10^6 voxels) packed into one key.
-      const auto key = (std::uint64_t(std::int64_t(v.x()) + (1 << 20)) & 0x1FFFFF) |
-                       ((std::uint64_t(std::int64_t(v.y()) + (1 << 20)) & 0x1FFFFF) << 21) |
-                       ((std::uint64_t(std::int64_t(v.z()) + (1 << 20)) & 0x1FFFFF) << 42);
+      if (!(v.cwiseAbs().maxCoeff() <= kMaxCoordinate))  // also refuses NaN and inf
+        throw Error("map voxel", "a voxel of " + shortest(voxel_m) + " m is too fine for scan " + std::to_string(i) +
+                                     "'s points " + shortest(w.cwiseAbs().maxCoeff()) + " m from the map origin");
+      const VoxelKey key{static_cast<std::int64_t>(v.x()), static_cast<std::int64_t>(v.y()), static_cast<std::int64_t>(v.z())};
       if (seen.emplace(key, out.cloud.points.size()).second) {
         out.cloud.points.push_back(w.cast<float>());
         out.scan.push_back(static_cast<std::uint32_t>(i));

@@ -20,6 +20,8 @@ foreach(src ${SLIDEMAP_TEST_SOURCES})
   foreach(lib simulation axis registration mapping experiments)
     if(TARGET slidemap_${lib})
       target_link_libraries(${name} PRIVATE slidemap_${lib})
+      string(TOUPPER ${lib} LIB)
+      target_compile_definitions(${name} PRIVATE SLIDEMAP_HAVE_${LIB})
     endif()
   endforeach()
   target_compile_definitions(${name} PRIVATE

@@ -5,10 +5,13 @@
 // pose/matrix/notes files ignored with reasons, --glob, list files, the output folder), and every
 // bad-input case through the library and the `slidemap` command.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -23,13 +26,19 @@
 #include "geometry/error.hpp"
 #include "geometry/io/atomic_file.hpp"
 #include "geometry/io/cloud_io.hpp"
+#include "geometry/io/las.hpp"
 #include "geometry/io/lzf.hpp"
 #include "geometry/io/pcd.hpp"
 #include "geometry/io/ply.hpp"
+#include "geometry/io/ptx.hpp"
 #include "geometry/io/poses.hpp"
 #include "geometry/io/scan_listing.hpp"
 #include "geometry/io/threedtk.hpp"
+#include "geometry/io/utf8.hpp"
 #include "geometry/transform.hpp"
+#ifdef SLIDEMAP_HAVE_MAPPING
+#include "mapping/map_render.hpp"
+#endif
 
 namespace fs = std::filesystem;
 using namespace slidemap;
@@ -594,7 +603,9 @@ TEST(BadInput, MissingFileDirectoryEmpty) {
   fs::create_directory(t.file("dir.pcd"));
   expect_error(t.file("dir.pcd"), "is a directory");
   expect_error(t.write("empty.ply", ""), "empty file");
-  expect_error(t.write("cloud.las", "x"), "unknown point cloud extension");
+  expect_error(t.write("cloud.las", "x"), "not a LAS file");
+  expect_error(t.write("cloud.e57", "x"), "E57 is not supported");
+  expect_error(t.write("cloud.bin", "x"), "unknown point cloud extension");
 }
 
 TEST(BadInput, TruncatedBinary) {
@@ -851,6 +862,9 @@ TEST(ScanListing, GlobListFileAndOutputFolder) {
 // The same through `slidemap map --list`: the scans in mapping order on stdout, every ignored file
 // with its reason on stderr; --glob, a list file, and --out's own outputs.
 TEST(ScanListing, MapCommandListsScansAndSaysWhatItIgnored) {
+#ifndef SLIDEMAP_HAVE_MAPPING
+  GTEST_SKIP() << "built without the mapping module (no `map` command)";
+#endif
   ScanFolder f;
   const std::string dir = f.t.path().string();
   CmdResult r = slidemap_cli("map '" + dir + "' --list");
@@ -997,3 +1011,339 @@ TEST(RealData, SubtSurveyMapAscii16Fields) {
   EXPECT_LT((box.max - hi).cwiseAbs().maxCoeff(), 1e-5);
   EXPECT_NEAR(isum_ours, isum, 1e-9 * isum);
 }
+
+// ---------------------------------------------------------------------------------------------------
+// LAS: the shared real files and files laspy writes (every point format), read as laspy reads them;
+// files slidemap writes, read back by laspy. laspy (../shared/tools/laspy-2.5.4) is the oracle.
+
+namespace {
+
+std::string laspy_command() {
+  const std::string laspy = std::string(SLIDEMAP_SHARED_DIR) + "/tools/laspy-2.5.4";
+  if (!fs::exists(laspy + "/laspy/__init__.py")) return {};
+  const std::string cmd = "PYTHONPATH='" + laspy + "' " + kPython + " '" + data("las/laspy_oracle.py") + "'";
+  return cmd;
+}
+
+nlohmann::json laspy_dump(const std::string& path) {
+  const CmdResult r = run(laspy_command() + " dump '" + path + "'");
+  EXPECT_EQ(r.code, 0) << r.output;
+  return nlohmann::json::parse(r.output);
+}
+
+// Our reading of `path` equals laspy's: count, field names, x y z as float (bit for bit: both compute
+// X * scale + offset in double), intensity, every extra-bytes dimension.
+void expect_las_equal(const std::string& path, const nlohmann::json& oracle) {
+  const LoadedCloud c = read_cloud(path);
+  SCOPED_TRACE(path);
+  EXPECT_EQ(c.info.format, CloudFormat::Las);
+  EXPECT_EQ(c.info.encoding, "LAS " + oracle["version"].get<std::string>() + " point format " + std::to_string(oracle["point_format"].get<int>()));
+  EXPECT_EQ(c.info.fields, oracle["fields"].get<std::vector<std::string>>());
+  const std::size_t n = oracle["count"];
+  ASSERT_EQ(c.cloud.size(), n);
+  ASSERT_TRUE(c.cloud.has_intensity());
+  for (std::size_t i = 0; i < n; ++i) {
+    ASSERT_EQ(c.cloud.points[i].x(), oracle["x"][i].get<float>()) << i;
+    ASSERT_EQ(c.cloud.points[i].y(), oracle["y"][i].get<float>()) << i;
+    ASSERT_EQ(c.cloud.points[i].z(), oracle["z"][i].get<float>()) << i;
+    ASSERT_EQ(c.cloud.intensity[i], oracle["intensity"][i].get<float>()) << i;
+  }
+  ASSERT_EQ(c.attributes.size(), oracle["extra"].size());
+  for (const auto& a : c.attributes) {
+    const auto& e = oracle["extra"][a.name];
+    ASSERT_EQ(a.components, e["components"].get<std::size_t>()) << a.name;
+    ASSERT_EQ(a.values.size(), e["values"].size()) << a.name;
+    for (std::size_t i = 0; i < a.values.size(); ++i) ASSERT_DOUBLE_EQ(a.values[i], e["values"][i].get<double>()) << a.name << " " << i;
+  }
+}
+
+}  // namespace
+
+TEST(Las, RealFilesReadAsLaspyReadsThem) {
+  if (laspy_command().empty()) GTEST_SKIP() << "laspy not found under " << SLIDEMAP_SHARED_DIR << "/tools";
+  // 1.1 pf 1, 1.2 pf 3, 1.3 pf 4 (waveform), 1.4 pf 6 (with and without EVLRs), 1.4 pf 3 with extra bytes.
+  for (const char* f : {"simple1_1.las", "simple.las", "simple1_3.las", "test1_4.las", "1_4_w_evlr.las", "extrabytes.las"})
+    expect_las_equal(data(std::string("las/") + f), laspy_dump(data(std::string("las/") + f)));
+  // Counts stated by the data set README, independently of both readers.
+  EXPECT_EQ(read_cloud(data("las/simple.las")).cloud.size(), 1065u);
+  EXPECT_EQ(read_cloud(data("las/simple1_3.las")).cloud.size(), 999u);
+  EXPECT_EQ(read_cloud(data("las/test1_4.las")).cloud.size(), 1000u);
+}
+
+TEST(Las, EveryPointFormatLaspyWrites) {
+  if (laspy_command().empty()) GTEST_SKIP() << "laspy not found";
+  TempDir t;
+  const CmdResult w = run(laspy_command() + " write '" + t.path().string() + "'");
+  ASSERT_EQ(w.code, 0) << w.output;
+  for (int pf = 0; pf <= 10; ++pf) {
+    const std::string base = t.file("pf" + std::to_string(pf));
+    std::ifstream in(base + ".json");
+    const auto oracle = nlohmann::json::parse(in);
+    ASSERT_EQ(oracle["point_format"].get<int>(), pf);
+    expect_las_equal(base + ".las", oracle);
+  }
+}
+
+TEST(Las, WrittenFilesReadBackByLaspy) {
+  TempDir t;
+  PointCloud c = small_cloud(true, 700);
+  c.points[3] = Eigen::Vector3f(1234.5678f, -9876.25f, 0.0001f);  // a wider span and a fine value
+  c.intensity[5] = 70000.f;                                        // clamped to 65535
+  c.intensity[6] = -3.f;                                           // clamped to 0
+  write_cloud(t.file("out.las"), c);
+  const LoadedCloud back = read_cloud(t.file("out.las"));
+  ASSERT_EQ(back.cloud.size(), c.size());
+  EXPECT_EQ(back.info.encoding, "LAS 1.2 point format 0");
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    // 0.1 mm steps: within half a step and a float's rounding of the coordinate.
+    for (int k = 0; k < 3; ++k)
+      ASSERT_NEAR(back.cloud.points[i][k], c.points[i][k], 0.5e-4 + 1e-7 * std::abs(c.points[i][k])) << i;
+    const float want = i == 5 ? 65535.f : i == 6 ? 0.f : std::nearbyint(c.intensity[i]);
+    ASSERT_EQ(back.cloud.intensity[i], want) << i;
+  }
+  if (laspy_command().empty()) GTEST_SKIP() << "laspy not found: our own read-back only";
+  expect_las_equal(t.file("out.las"), laspy_dump(t.file("out.las")));
+  // Without intensity: written as 0.
+  write_cloud(t.file("plain.las"), small_cloud(false, 10));
+  const auto plain = laspy_dump(t.file("plain.las"));
+  for (const auto& v : plain["intensity"]) EXPECT_EQ(v.get<double>(), 0.0);
+}
+
+TEST(Las, LazAndCompressedFlagAreRefusedByName) {
+  expect_error(data("las/simple.laz"), "LAZ (LASzip-compressed LAS) is not supported");
+  TempDir t;
+  // The same LAS bytes renamed: the point format's compression bit (LASzip sets bit 7) is caught too.
+  std::string bytes = bytes_of(data("las/simple.las"));
+  bytes[104] = static_cast<char>(bytes[104] | 0x80);
+  expect_error(t.write("compressed.las", bytes), "LAZ (LASzip-compressed LAS) is not supported");
+}
+
+// ---------------------------------------------------------------------------------------------------
+// PTX: the registration header is the scan's pose; later scans of one file join the first's frame.
+
+namespace {
+
+std::string ptx_scan(std::size_t cols, std::size_t rows, const Eigen::Isometry3d& T, const std::vector<Eigen::Vector4d>& points) {
+  std::ostringstream s;
+  s.precision(17);
+  const Eigen::Matrix3d R = T.linear();
+  const Eigen::Vector3d t = T.translation();
+  s << cols << "\n" << rows << "\n" << t.x() << " " << t.y() << " " << t.z() << "\n";
+  for (int c = 0; c < 3; ++c) s << R(0, c) << " " << R(1, c) << " " << R(2, c) << "\n";  // the scanner's axes
+  for (int c = 0; c < 3; ++c) s << R(0, c) << " " << R(1, c) << " " << R(2, c) << " 0\n";  // line c = column c
+  s << t.x() << " " << t.y() << " " << t.z() << " 1\n";
+  for (const auto& p : points) s << p.x() << " " << p.y() << " " << p.z() << " " << p.w() << "\n";
+  return s.str();
+}
+
+}  // namespace
+
+TEST(Ptx, RegistrationIsThePoseAndMissingReturnsAreDropped) {
+  TempDir t;
+  Eigen::Isometry3d T1 = Eigen::Isometry3d::Identity(), T2 = Eigen::Isometry3d::Identity();
+  T1.linear() = Eigen::AngleAxisd(0.5, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  T1.translation() = Eigen::Vector3d(10, -4, 1.5);
+  T2.linear() = Eigen::AngleAxisd(-1.2, Eigen::Vector3d(0.1, 0.2, 1).normalized()).toRotationMatrix();
+  T2.translation() = Eigen::Vector3d(25, 3, 1.2);
+  const std::vector<Eigen::Vector4d> a = {{1, 2, 3, 0.5}, {0, 0, 0, 0.5}, {-4, 5, 0.25, 0.75}, {7, -1, 2, 1.0}};
+  const std::vector<Eigen::Vector4d> b = {{2, 1, 0.5, 0.25}, {3, 3, 3, 0.125}};
+  const std::string one = t.write("one.ptx", ptx_scan(2, 2, T1, a));
+  const LoadedCloud c = read_cloud(one);
+  EXPECT_EQ(c.info.format, CloudFormat::Ptx);
+  ASSERT_TRUE(c.info.T_world_scan.has_value());
+  EXPECT_LT((c.info.T_world_scan->matrix() - T1.matrix()).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_EQ(c.info.width, 2u);
+  EXPECT_EQ(c.info.height, 2u);
+  EXPECT_EQ(c.info.declared_points, 4u);
+  EXPECT_EQ(c.info.dropped_nonfinite, 1u);  // the 0 0 0 missing return
+  ASSERT_EQ(c.cloud.size(), 3u);
+  EXPECT_EQ(c.cloud.points[1], Eigen::Vector3f(-4, 5, 0.25f));  // in the scanner's frame, untouched
+  EXPECT_EQ(c.cloud.intensity[2], 1.0f);
+  EXPECT_EQ(c.cloud.sensor_origin, Eigen::Vector3f::Zero());
+  // Two scans in one file: the second's points are moved into the first's frame, T1^-1 T2 p.
+  const LoadedCloud two = read_cloud(t.write("two.ptx", ptx_scan(2, 2, T1, a) + ptx_scan(1, 2, T2, b)));
+  ASSERT_EQ(two.cloud.size(), 5u);
+  EXPECT_EQ(two.info.encoding, "ascii, 2 scans");
+  for (std::size_t k = 0; k < b.size(); ++k) {
+    const Eigen::Vector3d want = T1.inverse() * (T2 * b[k].head<3>());
+    EXPECT_LT((two.cloud.points[3 + k].cast<double>() - want).norm(), 1e-5) << k;
+  }
+  // The command shows it like any cloud.
+  const CmdResult r = slidemap_cli("info --json '" + one + "'");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(nlohmann::json::parse(r.output)[0]["points"], 3);
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Hostile input: every file of tests/data/bad/ and the big or special ones made here get a clear error
+// (exit 1, the file named) within 2 s, with no crash; none takes more than 100 MB.
+
+namespace {
+
+struct Timed {
+  CmdResult r;
+  double seconds = 0;
+};
+
+Timed timed_cli(const std::string& args) {
+  const auto t0 = std::chrono::steady_clock::now();
+  Timed t;
+  // A hang is killed after 20 s (and shows as exit 137), so the test reports it instead of hanging.
+  t.r = run("timeout -s KILL 20 '" + std::string(SLIDEMAP_BINARY) + "' " + args);
+  t.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return t;
+}
+
+#ifdef SLIDEMAP_SANITIZED
+constexpr double kHostileSeconds = 20.0, kHostileMb = 1000.0;  // ASan's shadow memory and slow-down
+#else
+constexpr double kHostileSeconds = 2.0, kHostileMb = 100.0;
+#endif
+
+void expect_refused(const std::string& path, const std::string& needle = "") {
+  const Timed t = timed_cli("info '" + path + "'");
+  SCOPED_TRACE(path);
+  EXPECT_EQ(t.r.code, 1) << t.r.output;
+  EXPECT_NE(t.r.output.find("slidemap: error: " + path + ": "), std::string::npos) << t.r.output;
+  if (!needle.empty()) {
+    EXPECT_NE(t.r.output.find(needle), std::string::npos) << t.r.output;
+  }
+  EXPECT_LT(t.seconds, kHostileSeconds);
+}
+
+double children_max_rss_mb() {
+  rusage u{};
+  ::getrusage(RUSAGE_CHILDREN, &u);
+  return u.ru_maxrss / 1024.0;  // KiB on Linux
+}
+
+}  // namespace
+
+TEST(Hostile, EveryFileOfTheBadCorpusIsRefusedQuickly) {
+  std::vector<std::string> files;
+  for (const auto& e : fs::directory_iterator(data("bad")))
+    if (e.path().extension() != ".md") files.push_back(e.path().string());
+  std::sort(files.begin(), files.end());
+  ASSERT_GE(files.size(), 50u);
+  for (const auto& f : files) {
+    const std::string ext = fs::path(f).extension().string();
+    if (ext == ".pose") {
+      EXPECT_THROW(read_3dtk_pose(f), Error) << f;
+    } else if (f.find("poses") != std::string::npos || f.find("kitti") != std::string::npos) {
+      EXPECT_THROW(read_poses(f), Error) << f;
+    } else {
+      expect_refused(f);
+    }
+  }
+  EXPECT_LT(children_max_rss_mb(), kHostileMb);
+}
+
+TEST(Hostile, BigAndSpecialFiles) {
+  TempDir t;
+  // The 3DTK resolution line that made std::regex recurse once per character: now a valid header.
+  const std::string spaces = t.write("spaces.3d", std::string(200000, ' ') + "1 x 1\n1 2 3\n");
+  const Timed ok = timed_cli("info '" + spaces + "'");
+  EXPECT_EQ(ok.r.code, 0) << ok.r.output;
+  EXPECT_LT(ok.seconds, kHostileSeconds);
+  expect_refused(t.write("digits.3d", std::string(60000, '7') + "\n"), "no finite points");
+  // One line of 3 MB: refused after the first MiB, naming the line.
+  expect_refused(t.write("long.xyz", "1 2 3\n" + std::string(3 << 20, '5') + "\n"), "line 2: longer than 1 MiB");
+  expect_refused(t.write("long.pcd", std::string(3 << 20, '#') + "\n"), "line 1: longer than 1 MiB");
+  // A 2 GB file of zeros (sparse: nothing written): its header is refused without reading the body.
+  for (const char* name : {"zeros.pcd", "zeros.ply", "zeros.xyz", "zeros.las", "zeros.ptx", "zeros.3d"}) {
+    const std::string z = t.file(name);
+    { std::ofstream(z, std::ios::binary) << ""; }
+    fs::resize_file(z, std::size_t(2) << 30);
+    expect_refused(z);
+  }
+  // Devices, a FIFO and a directory named like scans: refused by stat() before open(), at once.
+  fs::create_symlink("/dev/zero", t.file("zero.pcd"));
+  expect_refused(t.file("zero.pcd"), "is a character device, not a regular file");
+  fs::create_symlink("/dev/urandom", t.file("random.ply"));
+  expect_refused(t.file("random.ply"), "is a character device, not a regular file");
+  ASSERT_EQ(::mkfifo(t.file("fifo.xyz").c_str(), 0600), 0);
+  expect_refused(t.file("fifo.xyz"), "is a FIFO (named pipe), not a regular file");
+  fs::create_directory(t.file("folder.las"));
+  expect_refused(t.file("folder.las"), "is a directory");
+  // The same through the library and through `map`'s folder listing (which never opens a FIFO).
+  EXPECT_THROW(read_cloud(t.file("fifo.xyz")), Error);
+  const auto listing = list_scan_folder(t.path().string());
+  for (const auto& f : listing.scans) EXPECT_NE(fs::path(f).filename(), "fifo.xyz");
+  EXPECT_LT(children_max_rss_mb(), kHostileMb);
+}
+
+TEST(Hostile, FileNamesThatAreNotUtf8) {
+  EXPECT_TRUE(is_valid_utf8("plain/ascii.pcd"));
+  EXPECT_TRUE(is_valid_utf8("gr\xC3\xBC\xC3\x9F/\xE2\x82\xAC/\xF0\x9F\x98\x80"));  // 2-, 3- and 4-byte forms
+  EXPECT_FALSE(is_valid_utf8("\xC0\xAF"));          // overlong '/'
+  EXPECT_FALSE(is_valid_utf8("\xED\xA0\x80"));      // a surrogate
+  EXPECT_FALSE(is_valid_utf8("\xF4\x90\x80\x80"));  // past U+10FFFF
+  EXPECT_EQ(valid_utf8("a\xFF" "b\xE2\x82"), "a\xEF\xBF\xBD" "b\xEF\xBF\xBD\xEF\xBF\xBD");
+  EXPECT_EQ(valid_utf8("\xE2\x82\xAC"), "\xE2\x82\xAC");
+  TempDir t;
+  const std::string name = t.file("scan_\xFF\xFE_latin1_\xE9.pcd");
+  write_cloud(name, small_cloud(true, 20));
+  const CmdResult r = slidemap_cli("info --json '" + name + "'");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto j = nlohmann::json::parse(r.output);  // throws on invalid UTF-8
+  EXPECT_EQ(j[0]["path"].get<std::string>(), valid_utf8(name));
+  EXPECT_EQ(j[0]["points"], 20);
+  // An error naming such a file is printed, not thrown.
+  const CmdResult e = slidemap_cli("info '" + t.file("missing_\xFF.pcd") + "'");
+  EXPECT_EQ(e.code, 1) << e.output;
+  EXPECT_NE(e.output.find("missing_\xFF.pcd: no such file"), std::string::npos) << e.output;
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Numeric options: NaN, infinities and grids the memory cannot hold are usage errors naming the option.
+
+TEST(Options, NumericValuesAreCheckedWithTheirRange) {
+  const std::string in = data("pcl/fastgicp_sub_binary_compressed.pcd");
+  TempDir t;
+  auto usage = [&](const std::string& args, const std::string& option) {
+    const Timed r = timed_cli(args);
+    EXPECT_EQ(r.r.code, 2) << args << "\n" << r.r.output;
+    EXPECT_NE(r.r.output.find(option), std::string::npos) << args << "\n" << r.r.output;
+    EXPECT_LT(r.seconds, kHostileSeconds) << args;
+  };
+  for (const char* v : {"nan", "inf", "-inf", "0", "-1", "1e-12", "1e300", "abc"})
+    usage("convert '" + in + "' '" + t.file("o.pcd") + "' --voxel " + v, "--voxel");
+  const CmdResult fine = slidemap_cli("convert '" + in + "' '" + t.file("o.pcd") + "' --voxel 0.05");
+  EXPECT_EQ(fine.code, 0) << fine.output;
+#ifdef SLIDEMAP_HAVE_AXIS
+  usage("axis '" + in + "' --spacing 1e-12", "--spacing");
+  usage("axis '" + in + "' --spacing nan", "--spacing");
+  usage("axis '" + in + "' --voxel nan", "--voxel");
+  usage("axis '" + in + "' --gravity 0 0 nan", "--gravity");
+  usage("axis '" + in + "' --gravity 0 0 0", "--gravity");
+#endif
+#ifdef SLIDEMAP_HAVE_REGISTRATION
+  usage("register '" + in + "' '" + in + "' --set slide.images.box_spacing_m=1e-12", "slide.images.box_spacing_m");
+  usage("register '" + in + "' '" + in + "' --set icp.voxel_m=nan", "icp.voxel_m");
+  usage("register '" + in + "' '" + in + "' --set icp.trim_fraction=2", "icp.trim_fraction");
+  usage("register '" + in + "' '" + in + "' --set no.such.key=1", "no.such.key");
+  usage("register '" + in + "' '" + in + "' --gravity 0,0,nan", "--gravity");
+#endif
+#ifdef SLIDEMAP_HAVE_MAPPING
+  usage("map '" + in + "' --out '" + t.file("m") + "' --map-voxel 1e-300", "--map-voxel");
+  usage("map '" + in + "' --out '" + t.file("m") + "' --map-voxel nan", "--map-voxel");
+#endif
+#ifdef SLIDEMAP_HAVE_SIMULATION
+  usage("simulate tunnel --out '" + t.file("s") + "' --spacing nan", "--spacing");
+  usage("simulate tunnel --out '" + t.file("s") + "' --noise inf", "--noise");
+#endif
+}
+
+#ifdef SLIDEMAP_HAVE_MAPPING
+TEST(MapVoxel, KeysDoNotWrapAndTooFineIsAnError) {
+  // Two points 2^21 voxels apart: a 21-bit packed key wrapped them onto one voxel.
+  PointCloud scan;
+  const double voxel = 1e-3;
+  scan.points = {Eigen::Vector3f(0.0005f, 0, 0), Eigen::Vector3f(float(2097152 * voxel + 0.0005), 0, 0),
+                 Eigen::Vector3f(0.0005f, float(2097152 * voxel + 0.0005), 0), Eigen::Vector3f(0.0006f, 0, 0)};
+  const auto map = merge_scans(1, [&](std::size_t) { return scan; }, {Eigen::Isometry3d::Identity()}, voxel);
+  EXPECT_EQ(map.cloud.size(), 3u);  // the last point shares the first one's voxel
+  EXPECT_THROW(merge_scans(1, [&](std::size_t) { return scan; }, {Eigen::Isometry3d::Identity()}, 1e-300), Error);
+  EXPECT_THROW(merge_scans(1, [&](std::size_t) { return scan; }, {Eigen::Isometry3d::Identity()}, std::nan("")), Error);
+}
+#endif

@@ -11,9 +11,16 @@
 #include <fstream>
 #include <limits>
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include "geometry/error.hpp"
+#include "geometry/io/las.hpp"
 #include "geometry/io/pcd.hpp"
 #include "geometry/io/ply.hpp"
+#include "geometry/io/ptx.hpp"
 #include "geometry/io/reader_util.hpp"
 #include "geometry/io/threedtk.hpp"
 #include "geometry/io/xyz.hpp"
@@ -22,34 +29,104 @@ namespace slidemap::io {
 
 namespace detail {
 
-std::string read_file_bytes(const std::string& path) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  const auto st = fs::status(path, ec);
-  if (ec || !fs::exists(st)) throw Error(path, "no such file");
-  if (fs::is_directory(st)) throw Error(path, "is a directory, not a file");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path, std::string("cannot open: ") + std::strerror(errno));
-  std::string bytes;
-  in.seekg(0, std::ios::end);
-  const auto end = in.tellg();
-  if (end > 0) {
-    bytes.resize(static_cast<std::size_t>(end));
-    in.seekg(0, std::ios::beg);
-    in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    if (!in) throw Error(path, "read failed");
-  } else {
-    // Not seekable (a pipe, /dev/stdin): read to the end.
-    in.clear();
-    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+void require_regular_file(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) {
+    if (errno == ENOENT || errno == ENOTDIR) throw Error(path, "no such file");
+    throw Error(path, std::string("cannot open: ") + std::strerror(errno));
   }
+  if (S_ISREG(st.st_mode)) return;
+  if (S_ISDIR(st.st_mode)) throw Error(path, "is a directory, not a file");
+  const char* what = S_ISFIFO(st.st_mode)   ? "a FIFO (named pipe)"
+                     : S_ISCHR(st.st_mode)  ? "a character device"
+                     : S_ISBLK(st.st_mode)  ? "a block device"
+                     : S_ISSOCK(st.st_mode) ? "a socket"
+                                            : "a special file";
+  throw Error(path, std::string("is ") + what + ", not a regular file");
+}
+
+namespace {
+// Opens a file that stat() said is regular. O_NONBLOCK: should it have been swapped for a FIFO since,
+// open() returns at once instead of waiting for a writer, and fstat() below refuses it.
+int open_regular(const std::string& path, std::size_t& size) {
+  require_regular_file(path);
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) throw Error(path, std::string("cannot open: ") + std::strerror(errno));
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    throw Error(path, "not a regular file");
+  }
+  if (st.st_size <= 0) {
+    ::close(fd);
+    throw Error(path, "empty file");
+  }
+  size = static_cast<std::size_t>(st.st_size);
+  return fd;
+}
+}  // namespace
+
+MappedFile::MappedFile(const std::string& path) {
+  std::size_t size = 0;
+  const int fd = open_regular(path, size);
+  void* p = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
+  const int mmap_errno = errno;
+  ::close(fd);
+  if (p == MAP_FAILED) throw Error(path, std::string("cannot map: ") + std::strerror(mmap_errno));
+  ::madvise(p, size, MADV_SEQUENTIAL);
+  data_ = p;
+  size_ = size;
+}
+
+MappedFile::~MappedFile() {
+  if (data_) ::munmap(data_, size_);
+}
+
+std::string read_file_bytes(const std::string& path, std::size_t max_bytes) {
+  std::size_t size = 0;
+  const int fd = open_regular(path, size);
+  if (size > max_bytes) {
+    ::close(fd);
+    throw Error(path, "file too large (" + std::to_string(size) + " bytes, at most " + std::to_string(max_bytes) + ")");
+  }
+  std::string bytes(size, '\0');
+  std::size_t got = 0;
+  while (got < size) {
+    const ssize_t r = ::read(fd, bytes.data() + got, size - got);
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) break;
+    got += static_cast<std::size_t>(r);
+  }
+  ::close(fd);
+  bytes.resize(got);  // a file that shrank since fstat: what is there
   if (bytes.empty()) throw Error(path, "empty file");
   return bytes;
 }
 
+bool is_resolution_line(std::string_view line) {
+  std::size_t i = 0;
+  auto blanks = [&] {
+    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r' || line[i] == '\v' || line[i] == '\f')) ++i;
+  };
+  auto digits = [&] {
+    const std::size_t start = i;
+    while (i < line.size() && line[i] >= '0' && line[i] <= '9') ++i;
+    return i > start;
+  };
+  blanks();
+  if (!digits()) return false;
+  blanks();
+  if (i >= line.size() || (line[i] != 'x' && line[i] != 'X')) return false;
+  ++i;
+  blanks();
+  if (!digits()) return false;
+  blanks();
+  return i == line.size();
+}
+
 bool parse_double(std::string_view t, double& v) {
   if (!t.empty() && t.front() == '+') t.remove_prefix(1);
-  if (t.empty()) return false;
+  if (t.empty() || t.size() > 4096) return false;
   const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
   if (r.ec == std::errc::result_out_of_range) {
     // Overflow or underflow: fall back to strtod's saturating answer (inf or a denormal/0).
@@ -82,7 +159,13 @@ std::vector<std::string_view> split_tokens(std::string_view line, bool commas) {
 
 bool LineReader::next(std::string_view& line) {
   if (pos_ >= data_.size()) return false;
-  const std::size_t nl = data_.find('\n', pos_);
+  // Look for the line break within the bound only (a '\r' before it is allowed past the bound): a
+  // file without one is refused after 1 MiB, not scanned to its end.
+  const std::size_t rest = data_.size() - pos_;
+  const std::size_t found = data_.substr(pos_, std::min(rest, kMaxLineBytes + 2)).find('\n');
+  if ((found == std::string_view::npos && rest > kMaxLineBytes + 1) || (found != std::string_view::npos && found > kMaxLineBytes + 1))
+    throw Error(name_, "line " + std::to_string(line_no_ + 1) + ": longer than 1 MiB (not a text line)");
+  const std::size_t nl = found == std::string_view::npos ? std::string_view::npos : pos_ + found;
   const std::size_t end = nl == std::string_view::npos ? data_.size() : nl;
   line = data_.substr(pos_, end - pos_);
   if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
@@ -117,8 +200,9 @@ double read_scalar(const std::uint8_t* p, char kind, std::size_t size, bool big_
 }
 
 CloudBuilder::CloudBuilder(bool with_intensity, std::size_t reserve_hint) : with_intensity_(with_intensity) {
-  // The hint comes from a header: callers cap it by the file size, this caps it again.
-  cloud_.reserve(std::min<std::size_t>(reserve_hint, std::size_t(1) << 26), with_intensity);
+  // The hint comes from a header: callers cap it by the file size, this caps it again (4M points,
+  // 64 MB); a larger cloud grows as its points arrive, so memory follows the points actually read.
+  cloud_.reserve(std::min<std::size_t>(reserve_hint, std::size_t(1) << 22), with_intensity);
 }
 
 namespace {
@@ -182,7 +266,15 @@ CloudFormat format_from_path(const std::string& path) {
   if (ext == ".ply") return CloudFormat::Ply;
   if (ext == ".xyz" || ext == ".txt" || ext == ".csv" || ext == ".pts") return CloudFormat::Xyz;
   if (ext == ".3d") return CloudFormat::ThreeDtk;
-  throw Error(path, "unknown point cloud extension " + detail::quoted(ext) + " (expected .pcd, .ply, .xyz, .txt, .csv, .pts or .3d)");
+  if (ext == ".las") return CloudFormat::Las;
+  if (ext == ".ptx") return CloudFormat::Ptx;
+  if (ext == ".laz")
+    throw Error(path, "LAZ (LASzip-compressed LAS) is not supported: decompress it first (laszip -i IN.laz -o OUT.las, "
+                      "or pdal translate IN.laz OUT.las)");
+  if (ext == ".e57") throw Error(path, "E57 is not supported: convert it first (e.g. pdal translate IN.e57 OUT.las)");
+  if (ext == ".bag") throw Error(path, "ROS bags are not supported: export the scans first (e.g. to .pcd with pcl_ros's bag_to_pcd)");
+  throw Error(path, "unknown point cloud extension " + detail::quoted(ext) +
+                        " (expected .pcd, .ply, .xyz, .txt, .csv, .pts, .3d, .las or .ptx)");
 }
 
 const char* format_name(CloudFormat f) {
@@ -191,18 +283,23 @@ const char* format_name(CloudFormat f) {
     case CloudFormat::Ply: return "ply";
     case CloudFormat::Xyz: return "xyz";
     case CloudFormat::ThreeDtk: return "3dtk";
+    case CloudFormat::Las: return "las";
+    case CloudFormat::Ptx: return "ptx";
   }
   return "?";
 }
 
 LoadedCloud read_cloud(const std::string& path) {
   // Existence first, so a missing file with any name says "no such file".
-  const std::string bytes = detail::read_file_bytes(path);
+  const detail::MappedFile file(path);
+  const std::string_view bytes = file.bytes();
   switch (format_from_path(path)) {
     case CloudFormat::Pcd: return parse_pcd(bytes, path);
     case CloudFormat::Ply: return parse_ply(bytes, path);
     case CloudFormat::Xyz: return parse_xyz(bytes, path);
     case CloudFormat::ThreeDtk: return parse_3dtk_scan(bytes, path);
+    case CloudFormat::Las: return parse_las(bytes, path);
+    case CloudFormat::Ptx: return parse_ptx(bytes, path);
   }
   throw Error(path, "unsupported format");
 }
@@ -212,7 +309,8 @@ void write_cloud(const std::string& path, const PointCloud& cloud, const WriteOp
   const CloudFormat f = format_from_path(path);
   if (f == CloudFormat::Pcd) return write_pcd(path, cloud, options.pcd_encoding);
   if (f == CloudFormat::Ply) return write_ply(path, cloud, options.ply_encoding);
-  throw Error(path, std::string("cannot write ") + format_name(f) + " files (write .pcd or .ply)");
+  if (f == CloudFormat::Las) return write_las(path, cloud);
+  throw Error(path, std::string("cannot write ") + format_name(f) + " files (write .pcd, .ply or .las)");
 }
 
 }  // namespace slidemap::io

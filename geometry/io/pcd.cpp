@@ -47,7 +47,7 @@ constexpr std::size_t kMaxCount = 1u << 20;
 
 Header parse_header(std::string_view bytes, const std::string& name) {
   Header h;
-  detail::LineReader lines(bytes);
+  detail::LineReader lines(bytes, name);
   std::string_view line;
   bool have_size = false, have_type = false, have_count = false;
   std::vector<std::string_view> sizes, types, counts;
@@ -191,11 +191,11 @@ void read_ascii(std::string_view bytes, const Header& h, const Layout& l, const 
 
   std::size_t header_lines = 0;
   {
-    detail::LineReader counter(bytes.substr(0, h.data_offset));
+    detail::LineReader counter(bytes.substr(0, h.data_offset), name);
     std::string_view s;
     while (counter.next(s)) ++header_lines;
   }
-  detail::LineReader lines(bytes.substr(h.data_offset), header_lines + 1);
+  detail::LineReader lines(bytes.substr(h.data_offset), name, header_lines + 1);
   std::string_view line;
   std::size_t n = 0;
   std::vector<double> v(per_line);
@@ -290,7 +290,7 @@ LoadedCloud parse_pcd(std::string_view bytes, const std::string& name) {
   return out;
 }
 
-LoadedCloud read_pcd(const std::string& path) { return parse_pcd(detail::read_file_bytes(path), path); }
+LoadedCloud read_pcd(const std::string& path) { return parse_pcd(detail::MappedFile(path), path); }
 
 void encode_pcd(std::ostream& out, const PointCloud& cloud, PcdEncoding encoding) {
   cloud.check_consistent();

@@ -61,7 +61,7 @@ std::optional<Scalar> scalar_type(std::string_view t) {
 
 Header parse_header(std::string_view bytes, const std::string& name) {
   Header h;
-  detail::LineReader lines(bytes);
+  detail::LineReader lines(bytes, name);
   std::string_view line;
   if (!lines.next(line) || line != "ply") throw Error(name, "not a PLY file (first line is not 'ply')");
   bool have_format = false;
@@ -155,14 +155,25 @@ struct Tokens {
   std::string_view s;
   std::size_t pos = 0, line;
   const std::string& name;
+  std::size_t line_start = 0;  ///< offset of the current line, for the line length bound
+  void check_line_length() const {
+    if (pos - line_start > detail::kMaxLineBytes + 1)
+      throw Error(name, "line " + std::to_string(line) + ": longer than 1 MiB (not a text line)");
+  }
   std::string_view next(const std::string& what) {
     while (pos < s.size() && (s[pos] == ' ' || s[pos] == '\t' || s[pos] == '\r' || s[pos] == '\n')) {
-      if (s[pos] == '\n') ++line;
+      if (s[pos] == '\n') ++line, line_start = pos + 1;
       ++pos;
+      if ((pos & 0xffff) == 0) check_line_length();
     }
+    check_line_length();
     if (pos >= s.size()) throw Error(name, "truncated data: the file ends inside element " + quoted(what));
     const std::size_t start = pos;
-    while (pos < s.size() && !(s[pos] == ' ' || s[pos] == '\t' || s[pos] == '\r' || s[pos] == '\n')) ++pos;
+    while (pos < s.size() && !(s[pos] == ' ' || s[pos] == '\t' || s[pos] == '\r' || s[pos] == '\n')) {
+      ++pos;
+      if ((pos & 0xffff) == 0) check_line_length();
+    }
+    check_line_length();
     return s.substr(start, pos - start);
   }
   double number(const std::string& what) {
@@ -269,7 +280,7 @@ LoadedCloud parse_ply(std::string_view bytes, const std::string& name) {
   return out;
 }
 
-LoadedCloud read_ply(const std::string& path) { return parse_ply(detail::read_file_bytes(path), path); }
+LoadedCloud read_ply(const std::string& path) { return parse_ply(detail::MappedFile(path), path); }
 
 void encode_ply(std::ostream& out, const PointCloud& cloud, PlyEncoding encoding) {
   cloud.check_consistent();

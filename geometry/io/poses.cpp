@@ -20,16 +20,26 @@ struct NumberLine {
   std::vector<double> v;
 };
 
-std::vector<NumberLine> number_lines(const std::string& path) {
-  const std::string bytes = detail::read_file_bytes(path);
-  detail::LineReader lines(bytes);
+// Pose files are small (a KITTI line is ~150 bytes: 256 MiB is 1.7 million poses); the bound keeps
+// the per-line vectors below from costing gigabytes on a huge file of short lines.
+constexpr std::size_t kMaxPoseFileBytes = std::size_t(256) << 20;
+constexpr std::size_t kMaxNumbersPerLine = 16;  // a 4x4 matrix on one line; KITTI has 12, TUM 8
+
+std::vector<NumberLine> number_lines(std::string_view bytes, const std::string& path) {
+  if (bytes.size() > kMaxPoseFileBytes)
+    throw Error(path, "too large for a pose file (" + std::to_string(bytes.size()) + " bytes, at most 256 MiB)");
+  detail::LineReader lines(bytes, path);
   std::string_view line;
   std::vector<NumberLine> out;
   while (lines.next(line)) {
     const std::size_t s = line.find_first_not_of(" \t");
     if (s == std::string_view::npos || line[s] == '#') continue;
     NumberLine nl{lines.line_number(), {}};
-    for (auto t : detail::split_tokens(line, true)) {
+    const auto tokens = detail::split_tokens(line, true);
+    if (tokens.size() > kMaxNumbersPerLine)
+      throw Error(path, "line " + std::to_string(nl.line) + ": " + std::to_string(tokens.size()) +
+                            " values, more than any pose line has (16)");
+    for (auto t : tokens) {
       double v;
       if (!detail::parse_double(t, v) || !std::isfinite(v))
         throw Error(path, "line " + std::to_string(nl.line) + ": not a finite number: " + detail::quoted(t));
@@ -85,7 +95,7 @@ void need_count(const NumberLine& nl, std::size_t n, const char* what, const std
 
 std::vector<Eigen::Isometry3d> read_kitti_poses(const std::string& path) {
   std::vector<Eigen::Isometry3d> out;
-  for (const auto& nl : number_lines(path)) {
+  for (const auto& nl : number_lines(detail::MappedFile(path), path)) {
     need_count(nl, 12, "KITTI", path);
     out.push_back(kitti_line(nl, path));
   }
@@ -104,7 +114,7 @@ void write_kitti_poses(const std::string& path, const std::vector<Eigen::Isometr
 
 std::vector<StampedPose> read_tum_poses(const std::string& path) {
   std::vector<StampedPose> out;
-  for (const auto& nl : number_lines(path)) {
+  for (const auto& nl : number_lines(detail::MappedFile(path), path)) {
     need_count(nl, 8, "TUM", path);
     out.push_back(tum_line(nl, path));
   }
@@ -122,8 +132,10 @@ void write_tum_poses(const std::string& path, const std::vector<StampedPose>& po
   write_text_atomically(path, text);
 }
 
-std::vector<Eigen::Isometry3d> read_poses(const std::string& path) {
-  const auto lines = number_lines(path);
+std::vector<Eigen::Isometry3d> read_poses(const std::string& path) { return parse_poses(detail::MappedFile(path), path); }
+
+std::vector<Eigen::Isometry3d> parse_poses(std::string_view bytes, const std::string& path) {
+  const auto lines = number_lines(bytes, path);
   std::vector<Eigen::Isometry3d> out;
   const bool kitti = lines.front().v.size() == 12;
   if (!kitti && lines.front().v.size() != 8)
@@ -135,9 +147,14 @@ std::vector<Eigen::Isometry3d> read_poses(const std::string& path) {
   return out;
 }
 
-Eigen::Isometry3d read_matrix4(const std::string& path) {
+Eigen::Isometry3d read_matrix4(const std::string& path) { return parse_matrix4(detail::MappedFile(path), path); }
+
+Eigen::Isometry3d parse_matrix4(std::string_view bytes, const std::string& path) {
   std::vector<double> v;
-  for (const auto& nl : number_lines(path)) v.insert(v.end(), nl.v.begin(), nl.v.end());
+  for (const auto& nl : number_lines(bytes, path)) {
+    if (v.size() + nl.v.size() > 16) throw Error(path, "line " + std::to_string(nl.line) + ": a 4x4 matrix needs 16 numbers, found more");
+    v.insert(v.end(), nl.v.begin(), nl.v.end());
+  }
   if (v.size() != 16) throw Error(path, "a 4x4 matrix needs 16 numbers, found " + std::to_string(v.size()));
   Eigen::Matrix4d M;
   for (int r = 0; r < 4; ++r)

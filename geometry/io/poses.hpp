@@ -4,6 +4,7 @@
 /// TUM: `timestamp tx ty tz qx qy qz qw` per line ('#' comments allowed), T_world_scan.
 #include <Eigen/Geometry>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace slidemap::io {
@@ -21,8 +22,11 @@ void write_tum_poses(const std::string& path, const std::vector<StampedPose>& po
 
 /// Reads either format, deciding by content (12 numbers per line: KITTI; 8: TUM).
 std::vector<Eigen::Isometry3d> read_poses(const std::string& path);
+/// read_poses on bytes already in memory; `name` is the subject of errors.
+std::vector<Eigen::Isometry3d> parse_poses(std::string_view bytes, const std::string& name);
 
 /// A single 4x4 row-major matrix (16 numbers, whitespace/comma separated, '#' comments), e.g. --init.
 Eigen::Isometry3d read_matrix4(const std::string& path);
+Eigen::Isometry3d parse_matrix4(std::string_view bytes, const std::string& name);
 
 }  // namespace slidemap::io

@@ -10,10 +10,11 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 
 #include "geometry/error.hpp"
 #include "geometry/io/cloud_io.hpp"
+#include "geometry/io/reader_util.hpp"
+#include "geometry/io/threedtk.hpp"
 
 namespace slidemap::io {
 namespace {
@@ -59,6 +60,9 @@ int natural_compare(std::string_view a, std::string_view b) {
 constexpr std::array<std::string_view, 7> kNotScanPrefixes = {"pose", "relative", "calib", "readme", "groundtruth", "ground_truth", "times"};
 
 std::string read_head(const std::string& path, bool& whole) {
+  whole = true;
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return {};  // stat() first: opening a FIFO would block
   std::ifstream in(path, std::ios::binary);
   std::string s(kSniffBytes + 1, '\0');
   in.read(s.data(), std::streamsize(s.size()));
@@ -95,7 +99,6 @@ std::optional<std::string> text_not_a_scan(const std::string& head, bool whole, 
   std::vector<std::vector<double>> rows;
   std::size_t pos = 0;
   bool first = true, header = false;
-  static const std::regex resolution(R"(\s*\d+\s*x\s*\d+\s*)");
   while (pos < head.size() && rows.size() < kSniffLines) {
     std::size_t end = head.find('\n', pos);
     if (end == std::string::npos) {
@@ -117,7 +120,7 @@ std::optional<std::string> text_not_a_scan(const std::string& head, bool whole, 
       first = false;
       // As the readers: a header line (first token not a number), a PTS count or a 3DTK resolution.
       header = !parse_number(t[0], v);
-      if (header || (t.size() == 1 && std::floor(v) == v) || (threedtk && std::regex_match(std::string(line), resolution))) continue;
+      if (header || (t.size() == 1 && std::floor(v) == v) || (threedtk && detail::is_resolution_line(line))) continue;
     }
     if (!numeric) return std::nullopt;  // the reader will say which value is wrong
     rows.push_back(std::move(row));
@@ -157,6 +160,20 @@ std::optional<std::string> pcd_not_a_scan(const std::string& head) {
   return "not a PCD file: no header";
 }
 
+// A PTX file starts with its column and row counts, one integer a line, then the scanner position.
+std::optional<std::string> ptx_not_a_scan(const std::string& head) {
+  std::size_t pos = 0;
+  for (int k = 0; k < 2; ++k) {
+    const std::size_t end = std::min(head.find('\n', pos), head.size());
+    const std::vector<std::string> t = tokens(std::string_view(head.data() + pos, end - pos));
+    pos = end + 1;
+    double v = 0;
+    if (t.size() != 1 || !parse_number(t[0], v) || v < 0 || v != std::floor(v))
+      return std::string("not a PTX file: it does not start with its column and row counts");
+  }
+  return std::nullopt;
+}
+
 bool same_file(const fs::path& a, const fs::path& b) {
   std::error_code ec;
   return !a.empty() && !b.empty() && fs::equivalent(a, b, ec) && !ec;
@@ -175,6 +192,7 @@ std::optional<std::string> not_a_scan(const std::string& path) {
   if (!name.empty() && name[0] == '.') return "a hidden file";
   const std::string ext = lower(p.extension().string());
   if (ext == ".pose") return "a 3DTK pose file (.pose)";
+  if (ext == ".laz") return "LAZ (compressed LAS) is not supported: decompress it to .las first";
   CloudFormat format;
   try {
     format = format_from_path(path);
@@ -183,6 +201,8 @@ std::optional<std::string> not_a_scan(const std::string& path) {
   }
   for (auto prefix : kNotScanPrefixes)
     if (name_lower.rfind(prefix, 0) == 0) return "named like a pose, calibration or notes file (" + std::string(prefix) + "*)";
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return "not a regular file";
   bool whole = false;
   const std::string head = read_head(path, whole);
   if (head.empty()) return "an empty file";
@@ -193,6 +213,10 @@ std::optional<std::string> not_a_scan(const std::string& path) {
     case CloudFormat::Pcd: return pcd_not_a_scan(head);
     case CloudFormat::Xyz: return text_not_a_scan(head, whole, false);
     case CloudFormat::ThreeDtk: return text_not_a_scan(head, whole, true);
+    case CloudFormat::Las:
+      if (head.rfind("LASF", 0) != 0) return std::string("not a LAS file: it does not start with 'LASF'");
+      return std::nullopt;
+    case CloudFormat::Ptx: return ptx_not_a_scan(head);
   }
   return std::nullopt;
 }
@@ -205,7 +229,6 @@ ScanListing list_scan_folder(const std::string& folder, const ScanListingConfig&
   ScanListing out;
   fs::directory_iterator it(folder, ec);
   if (ec) throw Error(folder, "cannot list: " + ec.message());
-  static const std::regex threedtk_name(R"(scan(\d{1,9})\.3d)");
   std::vector<std::string> threedtk, others;
   for (const auto& entry : it) {
     const std::string path = entry.path().string(), name = entry.path().filename().string();
@@ -234,7 +257,7 @@ ScanListing list_scan_folder(const std::string& folder, const ScanListingConfig&
       ignore(*reason);
       continue;
     }
-    (std::regex_match(name, threedtk_name) ? threedtk : others).push_back(path);
+    (threedtk_scan_number(name) ? threedtk : others).push_back(path);
   }
   if (!threedtk.empty()) {
     out.scans = std::move(threedtk);
@@ -257,13 +280,14 @@ bool is_scan_list_path(const std::string& path) {
 
 std::vector<std::string> read_scan_list(const std::string& list_path) {
   std::error_code ec;
-  if (!fs::is_regular_file(list_path, ec)) throw Error(list_path, fs::exists(list_path, ec) ? "not a file" : "no such file");
-  std::ifstream in(list_path);
-  if (!in) throw Error(list_path, "cannot open");
+  const detail::MappedFile bytes(list_path);  // a regular file, lines of at most 1 MiB
+  detail::LineReader lines(bytes, list_path);
   const fs::path base = fs::path(list_path).parent_path();
   std::vector<std::string> files;
-  std::string line;
-  for (std::size_t number = 1; std::getline(in, line); ++number) {
+  std::string_view line_view;
+  while (lines.next(line_view)) {
+    const std::size_t number = lines.line_number();
+    const std::string line(line_view);
     const auto first = line.find_first_not_of(" \t\r");
     if (first == std::string::npos || line[first] == '#') continue;
     const auto last = line.find_last_not_of(" \t\r");

@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <regex>
 
 #include "geometry/error.hpp"
 #include "geometry/io/reader_util.hpp"
@@ -41,11 +40,10 @@ LoadedCloud parse_3dtk_scan(std::string_view bytes, const std::string& name) {
   // The Osnabrück files begin with the scanner resolution, e.g. "361 x 401"; some have no header.
   std::size_t first_line = 1;
   {
-    detail::LineReader lines(bytes);
+    detail::LineReader lines(bytes, name);
     std::string_view line;
     if (lines.next(line)) {
-      static const std::regex resolution(R"(\s*\d+\s*[xX]\s*\d+\s*)");
-      if (std::regex_match(line.begin(), line.end(), resolution)) {
+      if (detail::is_resolution_line(line)) {
         bytes.remove_prefix(lines.offset());
         first_line = 2;
         if (bytes.empty()) throw Error(name, "no finite points (only a resolution header)");
@@ -60,11 +58,12 @@ LoadedCloud parse_3dtk_scan(std::string_view bytes, const std::string& name) {
   return out;
 }
 
-LoadedCloud read_3dtk_scan(const std::string& path) { return parse_3dtk_scan(detail::read_file_bytes(path), path); }
+LoadedCloud read_3dtk_scan(const std::string& path) { return parse_3dtk_scan(detail::MappedFile(path), path); }
 
-Eigen::Isometry3d read_3dtk_pose(const std::string& path) {
-  const std::string bytes = detail::read_file_bytes(path);
-  detail::LineReader lines(bytes);
+Eigen::Isometry3d read_3dtk_pose(const std::string& path) { return parse_3dtk_pose(detail::MappedFile(path), path); }
+
+Eigen::Isometry3d parse_3dtk_pose(std::string_view bytes, const std::string& path) {
+  detail::LineReader lines(bytes, path);
   std::string_view line;
   Eigen::Vector3d v[2];
   int got = 0;
@@ -82,20 +81,31 @@ Eigen::Isometry3d read_3dtk_pose(const std::string& path) {
   return pose_from_3dtk(v[0], v[1]);
 }
 
+std::optional<int> threedtk_scan_number(std::string_view name) {
+  if (name.size() < 8 || name.substr(0, 4) != "scan" || name.substr(name.size() - 3) != ".3d") return std::nullopt;
+  const std::string_view digits = name.substr(4, name.size() - 7);
+  if (digits.empty() || digits.size() > 9) return std::nullopt;
+  int n = 0;
+  for (char c : digits) {
+    if (c < '0' || c > '9') return std::nullopt;
+    n = n * 10 + (c - '0');
+  }
+  return n;
+}
+
 std::vector<ThreeDtkScan> list_3dtk_folder(const std::string& folder) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (!fs::is_directory(folder, ec)) throw Error(folder, "not a folder");
-  static const std::regex scan_name(R"(scan(\d+)\.3d)");
   std::vector<ThreeDtkScan> scans;
   for (const auto& entry : fs::directory_iterator(folder, ec)) {
     const std::string file = entry.path().filename().string();
-    std::smatch m;
-    if (!std::regex_match(file, m, scan_name) || m[1].length() > 9) continue;
+    const std::optional<int> number = threedtk_scan_number(file);
+    if (!number) continue;
     ThreeDtkScan s;
-    s.index = std::stoi(m[1].str());
+    s.index = *number;
     s.scan_path = entry.path().string();
-    const fs::path pose = entry.path().parent_path() / ("scan" + m[1].str() + ".pose");
+    const fs::path pose = entry.path().parent_path() / (file.substr(0, file.size() - 3) + ".pose");
     if (fs::is_regular_file(pose, ec)) s.pose_path = pose.string();
     scans.push_back(std::move(s));
   }

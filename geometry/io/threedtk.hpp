@@ -31,12 +31,16 @@ LoadedCloud parse_3dtk_scan(std::string_view bytes, const std::string& name);
 
 /// Reads a `.pose` file as T_world_scan in slidemap's frame.
 Eigen::Isometry3d read_3dtk_pose(const std::string& path);
+Eigen::Isometry3d parse_3dtk_pose(std::string_view bytes, const std::string& name);
 
 struct ThreeDtkScan {
   int index = 0;                         ///< NNN of scanNNN
   std::string scan_path;                 ///< scanNNN.3d
   std::optional<std::string> pose_path;  ///< scanNNN.pose when present
 };
+
+/// NNN of a file name `scanNNN.3d` (1 to 9 digits); nullopt for any other name.
+std::optional<int> threedtk_scan_number(std::string_view file_name);
 
 /// The scans of a 3DTK folder, sorted by index. Throws when the folder is missing or has no scans.
 std::vector<ThreeDtkScan> list_3dtk_folder(const std::string& folder);

@@ -11,7 +11,7 @@ namespace slidemap::io {
 LoadedCloud parse_xyz(std::string_view bytes, const std::string& name, std::size_t first_line) {
   LoadedCloud out;
   out.info.format = CloudFormat::Xyz;
-  detail::LineReader lines(bytes, first_line);
+  detail::LineReader lines(bytes, name, first_line);
   std::string_view line;
   bool first = true, with_intensity = false;
   std::size_t n = 0;
@@ -62,6 +62,6 @@ LoadedCloud parse_xyz(std::string_view bytes, const std::string& name, std::size
   return out;
 }
 
-LoadedCloud read_xyz(const std::string& path) { return parse_xyz(detail::read_file_bytes(path), path); }
+LoadedCloud read_xyz(const std::string& path) { return parse_xyz(detail::MappedFile(path), path); }
 
 }  // namespace slidemap::io
