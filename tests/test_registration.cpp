@@ -961,9 +961,9 @@ TEST(RegisterCommand, JsonContractOnSyntheticPairAndCleanErrors) {
   EXPECT_TRUE(j["slide"].contains("confidence") && j["refine"].contains("rmse_m") && j["degeneracy"].contains("eigenvalues"));
   // Bad input: exit 1 with the file named; usage errors: exit 2.
   EXPECT_EQ(run("register " + (dir / "missing.pcd").string() + " " + (dir / "new.pcd").string()).code, 1);
-  EXPECT_EQ(run("register " + (dir / "base.pcd").string() + " " + (dir / "new.pcd").string() + " --set no.such.key=1").code, 1);
+  EXPECT_EQ(run("register " + (dir / "base.pcd").string() + " " + (dir / "new.pcd").string() + " --set no.such.key=1").code, 2);
   EXPECT_EQ(run("register " + (dir / "base.pcd").string() + " " + (dir / "new.pcd").string() + " --method magic").code, 2);
-  EXPECT_EQ(run("register " + (dir / "base.pcd").string() + " " + (dir / "new.pcd").string() + " --gravity 0,0,0").code, 1);
+  EXPECT_EQ(run("register " + (dir / "base.pcd").string() + " " + (dir / "new.pcd").string() + " --gravity 0,0,0").code, 2);
 }
 
 /// A simulated sequence (`slidemap simulate WORLD --out DIR ARGS`) and its ground-truth poses.
