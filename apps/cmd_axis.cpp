@@ -151,7 +151,7 @@ Command add_axis_command(CLI::App& root) {
   app->add_option("--voxel", opt->voxel_m, "Working voxel size in metres (default: from the data)")
       ->check(cell_length_m());
   app->add_option("--spacing", opt->spacing_m, "Spacing of the output axis points in metres (default: radius / 4)")
-      ->check(cell_length_m());
+      ->check(finite_in(kMinAxisSpacingM, kMaxCellM));
   app->add_flag("--no-branches", opt->no_branches, "Do not detect intersections");
   return {app, [opt] {
             const io::LoadedCloud loaded = io::read_cloud(opt->scan);

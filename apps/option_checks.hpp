@@ -22,6 +22,10 @@ class UsageError : public Error {
 /// every 0.1 mm is a million points. Over 1 km a cell holds any tunnel.
 inline constexpr double kMinCellM = 1e-4;
 inline constexpr double kMaxCellM = 1e3;
+/// The finest spacing of a natural axis's output points (m): the axis is resampled along its whole
+/// length, and its cost grows with the sample count (the 1,098-point fixture: 0.19 s at 1 cm, 0.95 s
+/// at 1 mm, 8.9 s at 0.1 mm), while a tunnel's centre line has nothing to show below a centimetre.
+inline constexpr double kMinAxisSpacingM = 1e-2;
 
 /// A finite number in [lo, hi] (NaN and infinities refused).
 CLI::Validator finite_in(double lo, double hi);

@@ -31,12 +31,12 @@ double as_nonneg(const json& v) {
   if (!std::isfinite(d) || d < 0) throw std::invalid_argument("expected a finite number >= 0");
   return d;
 }
-// A grid cell (m): 0 where the key says "0 = derived", else within [kMinCellM, kMaxCellM].
-double as_cell(const json& v, bool zero_derives) {
+// A grid cell (m): 0 where the key says "0 = derived", else within [min_m, kMaxCellM].
+double as_cell(const json& v, bool zero_derives, double min_m) {
   if (!v.is_number()) throw std::invalid_argument("expected a number");
   const double d = v.get<double>();
   if (zero_derives && d == 0) return d;
-  if (const std::string p = range_problem(d, kMinCellM, kMaxCellM); !p.empty())
+  if (const std::string p = range_problem(d, min_m, kMaxCellM); !p.empty())
     throw std::invalid_argument(p + " (m" + (zero_derives ? "; 0 = derived from the data)" : ")"));
   return d;
 }
@@ -109,9 +109,13 @@ const EnumNames<FitWeighting> kFitWeighting{{{FitWeighting::Points, "points"}, {
       if (i < (lo) || i > (hi)) throw std::invalid_argument("expected an integer in [" #lo ", " #hi "]"); \
       c.field = i;                                                                                \
     }}}
-/// A grid cell length (m); DERIVES: 0 means derived from the data.
-#define SM_CELL(key, field, DERIVES) \
-  {key, {[](const PairConfig& c) { return json(c.field); }, [](PairConfig& c, const json& v) { c.field = as_cell(v, DERIVES); }}}
+/// A grid cell length (m) of at least MIN_M; DERIVES: 0 means derived from the data.
+#define SM_CELL(key, field, DERIVES, MIN_M) \
+  {key, {[](const PairConfig& c) { return json(c.field); }, [](PairConfig& c, const json& v) { c.field = as_cell(v, DERIVES, MIN_M); }}}
+// Slide images are one image a box along the whole axis: boxes closer than 1 cm multiply the images
+// (72 x 24 bins each) past what memory holds long before they add anything (a 50 m scan at 1 cm is
+// 5,000 images, 35 MB; at 0.1 mm it would be 3.4 GB).
+constexpr double kMinBoxM = 0.01;
 #define SM_FRAC(key, field, hi) \
   {key, {[](const PairConfig& c) { return json(c.field); }, [](PairConfig& c, const json& v) { c.field = as_fraction(v, hi); }}}
 #define SM_BOOL(key, field) \
@@ -122,9 +126,9 @@ const EnumNames<FitWeighting> kFitWeighting{{{FitWeighting::Points, "points"}, {
 const std::map<std::string, Entry>& entries() {
   static const std::map<std::string, Entry> table = {
       SM_ENUM("axis.method", axis_method, kAxisMethodNames),
-      SM_CELL("slide.images.box_spacing_m", fusion.slide.images.box_spacing_m, false),
-      SM_CELL("slide.images.box_length_m", fusion.slide.images.box_length_m, true),
-      SM_CELL("slide.images.max_radius_m", fusion.slide.images.max_radius_m, true),
+      SM_CELL("slide.images.box_spacing_m", fusion.slide.images.box_spacing_m, false, kMinBoxM),
+      SM_CELL("slide.images.box_length_m", fusion.slide.images.box_length_m, true, kMinBoxM),
+      SM_CELL("slide.images.max_radius_m", fusion.slide.images.max_radius_m, true, kMinBoxM),
       SM_INT("slide.images.rot_bins", fusion.slide.images.rot_bins, 4, 3600),
       SM_INT("slide.images.rad_bins", fusion.slide.images.rad_bins, 1, 1000),
       SM_NUM("slide.images.blur_per_range", fusion.slide.images.blur_per_range),
@@ -160,7 +164,7 @@ const std::map<std::string, Entry>& entries() {
       SM_BOOL("fusion.weak_axis_fallback", weak_axis_fallback),
       SM_NUM("fusion.min_fit", min_fit),
       SM_BOOL("scan.thin", thin),
-      SM_CELL("scan.thin_voxel_m", thin_voxel_m, true),
+      SM_CELL("scan.thin_voxel_m", thin_voxel_m, true, kMinCellM),
       SM_ENUM("icp.method", fusion.icp.method, kIcpMethod),
       SM_INT("icp.max_iterations", fusion.icp.max_iterations, 1, 100000),
       SM_NUM("icp.max_correspondence_distance_m", fusion.icp.max_correspondence_distance_m),
@@ -172,14 +176,14 @@ const std::map<std::string, Entry>& entries() {
       SM_NUM("icp.translation_tolerance_m", fusion.icp.translation_tolerance_m),
       SM_NUM("icp.rotation_tolerance_rad", fusion.icp.rotation_tolerance_rad),
       SM_NUM("icp.relative_error_tolerance", fusion.icp.relative_error_tolerance),
-      SM_CELL("icp.voxel_m", icp_voxel_m, true),
-      SM_CELL("ndt.resolution_m", fusion.ndt.resolution_m, true),
+      SM_CELL("icp.voxel_m", icp_voxel_m, true, kMinCellM),
+      SM_CELL("ndt.resolution_m", fusion.ndt.resolution_m, true, kMinCellM),
       SM_FRAC("ndt.outlier_ratio", fusion.ndt.outlier_ratio, 0.99),
       SM_INT("ndt.max_iterations", fusion.ndt.max_iterations, 1, 100000),
       SM_NUM("ndt.max_step_m", fusion.ndt.max_step_m),
       SM_ENUM("fusion.overlap", fusion.overlap, kOverlap),
       SM_NUM("fusion.overlap_sigma", fusion.overlap_sigma),
-      SM_CELL("fusion.refine_voxel_m", fusion.refine_voxel_m, true),
+      SM_CELL("fusion.refine_voxel_m", fusion.refine_voxel_m, true, kMinCellM),
       SM_NUM("fusion.max_correction_m", fusion.max_correction_m),
       SM_INT("fusion.refine_hypotheses", fusion.refine_hypotheses, 0, 1000),
       SM_BOOL("fusion.refine_in_doubt_only", fusion.refine_in_doubt_only),

@@ -1313,12 +1313,14 @@ TEST(Options, NumericValuesAreCheckedWithTheirRange) {
 #ifdef SLIDEMAP_HAVE_AXIS
   usage("axis '" + in + "' --spacing 1e-12", "--spacing");
   usage("axis '" + in + "' --spacing nan", "--spacing");
+  usage("axis '" + in + "' --spacing 0.001", "--spacing");  // finer than 1 cm: seconds per scan for nothing
   usage("axis '" + in + "' --voxel nan", "--voxel");
   usage("axis '" + in + "' --gravity 0 0 nan", "--gravity");
   usage("axis '" + in + "' --gravity 0 0 0", "--gravity");
 #endif
 #ifdef SLIDEMAP_HAVE_REGISTRATION
   usage("register '" + in + "' '" + in + "' --set slide.images.box_spacing_m=1e-12", "slide.images.box_spacing_m");
+  usage("register '" + in + "' '" + in + "' --set slide.images.box_spacing_m=0.001", "slide.images.box_spacing_m");
   usage("register '" + in + "' '" + in + "' --set icp.voxel_m=nan", "icp.voxel_m");
   usage("register '" + in + "' '" + in + "' --set icp.trim_fraction=2", "icp.trim_fraction");
   usage("register '" + in + "' '" + in + "' --set no.such.key=1", "no.such.key");
