@@ -22,7 +22,9 @@ nlohmann::ordered_json describe_json(const std::string& path, const io::LoadedCl
   j["encoding"] = c.info.encoding;
   j["points"] = c.cloud.size();
   j["declared_points"] = c.info.declared_points;
-  j["fields"] = c.info.fields;
+  auto fields = nlohmann::ordered_json::array();  // names come from the file's bytes: made valid UTF-8
+  for (const auto& f : c.info.fields) fields.push_back(io::valid_utf8(f));
+  j["fields"] = fields;
   j["has_intensity"] = c.cloud.has_intensity();
   j["dropped_nonfinite"] = c.info.dropped_nonfinite;
   j["organized"] = c.info.organized() ? nlohmann::ordered_json{{"width", c.info.width}, {"height", c.info.height}} : nlohmann::ordered_json(nullptr);

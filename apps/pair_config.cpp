@@ -9,6 +9,7 @@
 
 #include "apps/option_checks.hpp"
 #include "geometry/error.hpp"
+#include "geometry/io/reader_util.hpp"
 
 namespace slidemap::app {
 namespace {
@@ -234,11 +235,11 @@ void set_pair_option(PairConfig& config, const std::string& key, const json& val
 }
 
 void apply_pair_config_file(PairConfig& config, const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw Error(path, "cannot open the config file");
+  // A regular file of at most 16 MiB (a FIFO or a device named as the config is refused, not read).
+  const std::string text = io::detail::read_file_bytes(path, std::size_t(16) << 20);
   json j;
   try {
-    j = json::parse(in);
+    j = json::parse(text);
   } catch (const json::parse_error& e) {
     throw Error(path, std::string("not valid JSON: ") + e.what());
   }

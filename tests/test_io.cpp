@@ -1265,6 +1265,18 @@ TEST(Hostile, BigAndSpecialFiles) {
   expect_refused(t.file("fifo.xyz"), "is a FIFO (named pipe), not a regular file");
   fs::create_directory(t.file("folder.las"));
   expect_refused(t.file("folder.las"), "is a directory");
+#ifdef SLIDEMAP_HAVE_REGISTRATION
+  // A FIFO as the --config file or the --init matrix: refused, not waited on.
+  ASSERT_EQ(::mkfifo(t.file("fifo.json").c_str(), 0600), 0);
+  const std::string in = data("pcl/fastgicp_sub_binary_compressed.pcd");
+  for (const std::string opt : {"--config", "--init"}) {
+    const Timed r = timed_cli("register '" + in + "' '" + in + "' " + opt + " '" + t.file("fifo.json") + "'");
+    EXPECT_EQ(r.r.code, 1) << r.r.output;
+    EXPECT_NE(r.r.output.find(t.file("fifo.json") + ": "), std::string::npos) << r.r.output;
+    EXPECT_NE(r.r.output.find("FIFO"), std::string::npos) << r.r.output;
+    EXPECT_LT(r.seconds, kHostileSeconds);
+  }
+#endif
   // The same through the library and through `map`'s folder listing (which never opens a FIFO).
   EXPECT_THROW(read_cloud(t.file("fifo.xyz")), Error);
   const auto listing = list_scan_folder(t.path().string());
@@ -1288,6 +1300,11 @@ TEST(Hostile, FileNamesThatAreNotUtf8) {
   const auto j = nlohmann::json::parse(r.output);  // throws on invalid UTF-8
   EXPECT_EQ(j[0]["path"].get<std::string>(), valid_utf8(name));
   EXPECT_EQ(j[0]["points"], 20);
+  // Field names come from the file too: a header line with a byte that is not UTF-8.
+  const std::string header = t.write("header.csv", "x,y,z,\xFFintensity\n1,2,3,4\n");
+  const CmdResult h = slidemap_cli("info --json '" + header + "'");
+  ASSERT_EQ(h.code, 0) << h.output;
+  EXPECT_EQ(nlohmann::json::parse(h.output)[0]["fields"][3].get<std::string>(), "\xEF\xBF\xBDintensity");
   // An error naming such a file is printed, not thrown.
   const CmdResult e = slidemap_cli("info '" + t.file("missing_\xFF.pcd") + "'");
   EXPECT_EQ(e.code, 1) << e.output;
