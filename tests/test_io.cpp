@@ -1366,3 +1366,19 @@ TEST(MapVoxel, KeysDoNotWrapAndTooFineIsAnError) {
   EXPECT_THROW(merge_scans(1, [&](std::size_t) { return scan; }, {Eigen::Isometry3d::Identity()}, std::nan("")), Error);
 }
 #endif
+
+TEST(ScanListing, LasAndPtxAreScansLazIsNamedAsUnsupported) {
+  TempDir t;
+  fs::copy_file(data("las/simple.las"), t.file("scan_2.las"));
+  fs::copy_file(data("las/simple.laz"), t.file("scan_3.laz"));
+  t.write("scan_1.ptx", ptx_scan(1, 1, Eigen::Isometry3d::Identity(), {{1, 2, 3, 0.5}}));
+  t.write("scan_4.las", "not a las file");
+  const ScanListing l = list_scan_folder(t.path().string());
+  ASSERT_EQ(l.scans.size(), 2u);
+  EXPECT_EQ(fs::path(l.scans[0]).filename(), "scan_1.ptx");
+  EXPECT_EQ(fs::path(l.scans[1]).filename(), "scan_2.las");
+  std::map<std::string, std::string> ignored;
+  for (const auto& i : l.ignored) ignored[fs::path(i.path).filename().string()] = i.reason;
+  EXPECT_NE(ignored["scan_3.laz"].find("LAZ (compressed LAS) is not supported"), std::string::npos) << ignored["scan_3.laz"];
+  EXPECT_NE(ignored["scan_4.las"].find("not a LAS file"), std::string::npos) << ignored["scan_4.las"];
+}
