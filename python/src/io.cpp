@@ -33,6 +33,14 @@ PointCloud cloud_from_arrays(const py::handle& points_arg, const py::object& int
   return cloud;
 }
 
+/// A vector handed to numpy without a copy: the array owns it through a capsule.
+template <class T>
+py::array_t<T> adopt(std::vector<T>&& v, std::vector<py::ssize_t> shape) {
+  auto* owned = new std::vector<T>(std::move(v));
+  py::capsule free_it(owned, [](void* p) { delete static_cast<std::vector<T>*>(p); });
+  return py::array_t<T>(std::move(shape), owned->data(), free_it);
+}
+
 py::dict info_dict(const io::CloudFileInfo& info) {
   py::dict d;
   d["format"] = io::format_name(info.format);
@@ -43,6 +51,7 @@ py::dict info_dict(const io::CloudFileInfo& info) {
   d["height"] = info.height;
   d["organized"] = info.organized();
   d["dropped_nonfinite"] = info.dropped_nonfinite;
+  d["T_world_scan"] = info.T_world_scan ? py::object(matrix4(*info.T_world_scan)) : py::object(py::none());
   return d;
 }
 
@@ -121,9 +130,13 @@ what the reader learned about the file.)doc")
           [](py::object self) {
             py::dict d;
             if (self.cast<PointCloud&>().has_intensity()) d["intensity"] = self.attr("intensity");
+            if (py::hasattr(self, "_file_fields"))
+              for (auto item : self.attr("_file_fields").cast<py::dict>()) d[item.first] = item.second;
             return d;
           },
-          "The per-point fields besides the positions, by name (views, no copy)")
+          "The per-point fields besides the positions, by name (no copies): intensity, and the ones a reader "
+          "kept besides (LAS extra bytes: (N,) or (N, components) float64, scaled as the file says). Only "
+          "positions and intensity are written back by write_cloud.")
       .def_readwrite("sensor_origin", &PointCloud::sensor_origin,
                      "Where the sensor was, in the points' frame (m): the origin of every ray")
       .def("__len__", &PointCloud::size)
@@ -139,8 +152,17 @@ what the reader learned about the file.)doc")
           py::gil_scoped_release release;
           loaded = io::read_cloud(path);
         }
+        const auto n = static_cast<py::ssize_t>(loaded.cloud.size());
         py::object cloud = wrap_cloud(std::move(loaded.cloud));
         cloud.attr("info") = info_dict(loaded.info);
+        py::dict extra;
+        for (auto& a : loaded.attributes) {
+          const auto k = static_cast<py::ssize_t>(a.components);
+          std::vector<py::ssize_t> shape = k == 1 ? std::vector<py::ssize_t>{n} : std::vector<py::ssize_t>{n, k};
+          if (static_cast<py::ssize_t>(a.values.size()) != n * k) throw Error(path, "field " + a.name + ": size mismatch");
+          extra[py::str(a.name)] = adopt(std::move(a.values), std::move(shape));
+        }
+        if (!extra.empty()) cloud.attr("_file_fields") = extra;
         return cloud;
       },
       py::arg("path"));

@@ -1,6 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """read_cloud / write_cloud against the C++ command line's reader and writer and against numpy."""
+import os
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -114,3 +116,42 @@ def test_invalid_arrays_are_rejected():
         slidemap.Cloud(np.zeros((5, 3)), intensity=np.zeros(4))
     with pytest.raises(ValueError, match="pcd_encoding"):
         slidemap.write_cloud("x.pcd", np.zeros((5, 3)), pcd_encoding="zip")
+
+
+LAS_SAMPLES = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "datasets", "las-samples")
+LASPY = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "tools", "laspy-2.5.4")
+
+
+@pytest.fixture(scope="module")
+def laspy():
+    if not os.path.isdir(LAS_SAMPLES) or not os.path.isdir(LASPY):
+        pytest.skip("needs ../shared/datasets/las-samples and ../shared/tools/laspy-2.5.4")
+    sys.path.insert(0, LASPY)
+    import laspy as module
+    return module
+
+
+def test_las_fields_against_laspy(laspy):
+    path = os.path.join(LAS_SAMPLES, "extrabytes.las")
+    cloud = slidemap.read_cloud(path)
+    ref = laspy.read(path)
+    assert len(cloud) == len(ref.points)
+    # Positions are stored as float32 (the library's type): laspy's doubles rounded to float.
+    xyz = np.stack([ref.x, ref.y, ref.z], axis=1)
+    np.testing.assert_array_equal(cloud.points, xyz.astype(np.float32))
+    np.testing.assert_array_equal(cloud.intensity, np.asarray(ref.intensity, dtype=np.float32))
+    extra = list(ref.point_format.extra_dimension_names)
+    assert extra and set(extra) <= set(cloud.fields)
+    for name in extra:
+        np.testing.assert_allclose(cloud.fields[name], np.asarray(ref[name], dtype=np.float64), rtol=1e-12)
+    assert cloud.info["T_world_scan"] is None
+
+
+def test_las_written_is_read_by_laspy(tmp_path, laspy):
+    points, intensity = random_cloud(300, seed=11)
+    path = tmp_path / "w.las"
+    slidemap.write_cloud(path, points, intensity=intensity.round())
+    ref = laspy.read(path)
+    xyz = np.stack([ref.x, ref.y, ref.z], axis=1)
+    np.testing.assert_allclose(xyz, points, atol=ref.header.scales.max())
+    np.testing.assert_array_equal(np.asarray(ref.intensity, dtype=np.float32), intensity.round())
