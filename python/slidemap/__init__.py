@@ -262,8 +262,9 @@ def slide_images(points, axis, config=None, **settings):
     SlideImageConfig (box_spacing_m, rot_bins, rad_bins, max_radius_m, blur, ...). Returns a Result:
     images (boxes x r x theta, float32; row r covers [r, r+1) x max_radius_m / rad_bins, column t the
     angle [t, t+1) x 2 pi / rot_bins from the gravity reference), s_m (each box's arc length on the
-    axis), valid, point_count, intensity (when intensity_channel), axis_curve (the axis the boxes were
-    cut along, extended), and the bins and sizes used.
+    axis), centres, tangents and gravity_refs ((B, 3): each box's frame), valid, point_count,
+    intensity (when intensity_channel), axis_curve (the axis the boxes were cut along, extended), and
+    the bins and sizes used.
     """
     cfg = _make_config(SlideImageConfig, config, settings)
     if not isinstance(axis, AxisResult):
@@ -380,4 +381,5 @@ def map(scans, config=None, map_voxel_m=0.05, progress=None, **settings):  # noq
     return Result(out)
 
 
-__all__ = [n for n in dir() if not n.startswith("_") and n not in ("annotations",)]
+# `from slidemap import *` leaves the builtin map alone: the mapper is slidemap.map.
+__all__ = [n for n in dir() if not n.startswith("_") and n != "map"]

@@ -55,6 +55,16 @@ py::dict slide_images_dict(const SlideImageSet& set) {
   d["point_count"] = count;
   d["level"] = level;
   d["axis_curve"] = rows3(set.axis.points());
+  std::vector<Eigen::Vector3d> centres, tangents, gravity;
+  for (const SlideImage& s : set.images) {
+    const AxisFrame f = set.axis.frame_at(s.s_m);
+    centres.push_back(f.origin);
+    tangents.push_back(f.tangent);
+    gravity.push_back(f.gravity_ref);
+  }
+  d["centres"] = rows3(centres);
+  d["tangents"] = rows3(tangents);
+  d["gravity_refs"] = rows3(gravity);
   d["rot_bins"] = set.rot_bins;
   d["rad_bins"] = set.rad_bins;
   d["box_spacing_m"] = set.box_spacing_m;

@@ -40,6 +40,11 @@ def test_slide_images_of_a_cylinder():
                               blur="None", normalize=False, extend_axis_m=0)
     assert s.images.shape == (len(s.s_m), 20, 36)
     np.testing.assert_allclose(np.diff(s.s_m), 0.5, atol=1e-9)
+    # Box centres lie on the cylinder's axis, 0.5 m apart, their tangents along it.
+    inner = (s.centres[:, 0] > 1.5) & (s.centres[:, 0] < 10.5)
+    assert np.abs(s.centres[inner, 1:]).max() < 0.05
+    np.testing.assert_allclose(np.linalg.norm(np.diff(s.centres[inner], axis=0), axis=1), 0.5, atol=0.01)
+    assert np.abs(s.tangents[inner, 0]).min() > 0.99
     valid = s.valid & (s.s_m > 1.5) & (s.s_m < s.s_m.max() - 1.5)
     assert valid.sum() >= 5
     for img in s.images[valid]:
