@@ -80,6 +80,9 @@ def _set(obj, name, value, key):
         raise ValueError(f"setting '{key}': expected True or False, got {value!r}")
     elif isinstance(current, (int, float)) and not isinstance(current, bool) and isinstance(value, (bool, str)):
         raise ValueError(f"setting '{key}': expected a number, got {value!r}")
+    if isinstance(value, (float, _np.floating)) and not _np.isfinite(value) or (
+            isinstance(current, _np.ndarray) and not _np.all(_np.isfinite(_np.asarray(value, dtype=float)))):
+        raise ValueError(f"setting '{key}': expected a finite number, got {value!r}")
     try:
         setattr(obj, name, value)
     except TypeError:
@@ -322,12 +325,12 @@ def simulate(world="tunnel", seed=1, world_config=None, survey=None, config=None
     if config is None:
         base.path.up_and_back = world == "tunnel"
         base.scanner.type = ScannerType.Omni if world in ("hall", "survey") else ScannerType.Nod
-    base.seed = seed
+    _set(base, "seed", seed, "seed")
     seq = apply_settings(base, settings)
     wcls = getattr(_core, _WORLD_CONFIGS[world])
     wc = wcls()
     if hasattr(wc, "seed"):
-        wc.seed = seed
+        _set(wc, "seed", seed, "seed")
     if isinstance(world_config, wcls):
         wc = _copy.copy(world_config)
     elif world_config is not None:

@@ -97,6 +97,12 @@ def test_wrong_values_raise_value_error():
         slidemap.register(pts, pts, gravity=[0, 1])
     with pytest.raises(ValueError, match="'fusion'.*dict"):
         slidemap.register(pts, pts, fusion=3)
+    with pytest.raises(ValueError, match="min_fit.*finite"):
+        slidemap.register(pts, pts, min_fit=float("nan"))
+    with pytest.raises(ValueError, match="gravity.*finite"):
+        slidemap.register(pts, pts, gravity=[0, 0, float("inf")])
+    with pytest.raises(ValueError, match="seed"):
+        slidemap.simulate("tunnel", seed=-1)
 
 
 def test_values_the_library_rejects_raise_its_error(tunnel_run):
