@@ -191,7 +191,7 @@ class Result(dict):
 def _short(v):
     if isinstance(v, _np.ndarray):
         return f"array{v.shape}"
-    if isinstance(v, (list, tuple)) and len(v) > 3:
+    if isinstance(v, (list, tuple)) and (len(v) > 3 or any(isinstance(x, (dict, list, _np.ndarray)) for x in v)):
         return f"[{len(v)} items]"
     if isinstance(v, dict):
         return "{...}"
@@ -364,7 +364,8 @@ def map(scans, config=None, map_voxel_m=0.05, progress=None, **settings):  # noq
     the fields of MapConfig (method, last_k, loop_closure, pair={...}, graph={...}, ...).
     `map_voxel_m` is the merged map's voxel grid (m; `slidemap map --map-voxel`'s default);
     `progress(stage, done, total)` is called as the work advances.
-    Returns a Result: poses ((n, 4, 4) T_world_scan, final), odometry_poses (before the pose graph),
+    Returns a Result: poses ((n, 4, 4) T_world_scan, final: MapResult's T_world), odometry_poses
+    (T_world_odometry, before the pose graph),
     edges (one dict per registration, as MapResult's EdgeRecord), scan_status, map (the merged Cloud),
     map_scan (each map point's scan index), map_colour ((K, 3) uint8, a colour per scan), files (the
     scan files, when read from disk), and the other fields of MapResult (graph, seconds, ...).
