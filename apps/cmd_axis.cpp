@@ -137,7 +137,7 @@ Command add_axis_command(CLI::App& root) {
   };
   auto opt = std::make_shared<Options>();
   CLI::App* app = root.add_subcommand("axis", "Detect the natural axis of a tunnel scan, its confidence and intersections");
-  app->add_option("SCAN", opt->scan, "Point cloud file (.pcd .ply .xyz .txt .csv .pts .3d)")->required();
+  app->add_option("SCAN", opt->scan, "Point cloud file (.pcd .ply .xyz .txt .csv .pts .3d .las .ptx)")->required();
   app->add_option("--method,-m", opt->method, "Detector: projection (thesis), pca, spline, slices, hough")
       ->transform(CLI::CheckedTransformer(kMethodNames, CLI::ignore_case))
       ->default_str("slices");

@@ -21,9 +21,9 @@ Command add_convert_command(CLI::App& root) {
     bool ascii = false, compressed = false, big_endian = false;
   };
   auto opt = std::make_shared<Options>();
-  CLI::App* app = root.add_subcommand("convert", "Convert a point cloud to PCD or PLY (by OUT's extension), optionally voxel-downsampled");
-  app->add_option("IN", opt->in, "Input file (.pcd .ply .xyz .txt .csv .pts .3d)")->required();
-  app->add_option("OUT", opt->out, "Output file (.pcd or .ply); written atomically")->required();
+  CLI::App* app = root.add_subcommand("convert", "Convert a point cloud to PCD, PLY or LAS (by OUT's extension), optionally voxel-downsampled");
+  app->add_option("IN", opt->in, "Input file (.pcd .ply .xyz .txt .csv .pts .3d .las .ptx)")->required();
+  app->add_option("OUT", opt->out, "Output file (.pcd, .ply or .las); written atomically")->required();
   app->add_option("--voxel", opt->voxel, "Voxel grid downsampling with this voxel size (m)")->check(cell_length_m());
   const std::map<std::string, VoxelMode> modes{{"center", VoxelMode::Center}, {"centroid", VoxelMode::Centroid}, {"first", VoxelMode::First}};
   app->add_option("--voxel-mode", opt->mode, "Point kept per voxel: center, centroid or first")

@@ -57,7 +57,7 @@ Command add_info_command(CLI::App& root) {
   };
   auto opt = std::make_shared<Options>();
   CLI::App* app = root.add_subcommand("info", "Describe point cloud files: format, points, fields, bounds, dropped NaN/inf");
-  app->add_option("FILE", opt->files, "Point cloud files (.pcd .ply .xyz .txt .csv .pts .3d)")->required();
+  app->add_option("FILE", opt->files, "Point cloud files (.pcd .ply .xyz .txt .csv .pts .3d .las .ptx)")->required();
   app->add_flag("--json", opt->json, "Print a JSON array, one object per file");
   return {app, [opt] {
             // Read everything before printing, so a bad file yields an error and no partial JSON.
