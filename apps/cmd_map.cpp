@@ -25,6 +25,7 @@
 #include "geometry/io/png.hpp"
 #include "geometry/io/poses.hpp"
 #include "geometry/io/scan_listing.hpp"
+#include "geometry/io/utf8.hpp"
 #include "geometry/transform.hpp"
 #include "mapping/map_render.hpp"
 #include "slidemap_version.hpp"
@@ -49,6 +50,12 @@ Eigen::Isometry3d matrix_from_json(const json& j, const std::string& subject) {
   return isometry_from_matrix(M, subject.c_str(), 1e-6);
 }
 
+json hypotheses_json(const std::vector<WeightedHypothesis>& hs) {
+  json a = json::array();
+  for (const auto& h : hs) a.push_back({{"source", h.source}, {"weight", h.weight}, {"T_base_scan", matrix_json(h.T_base_scan)}});
+  return a;
+}
+
 json edge_json(const EdgeRecord& e) {
   return {{"base", e.base},           {"scan", e.scan},
           {"loop", e.loop},           {"method", e.method},
@@ -57,7 +64,8 @@ json edge_json(const EdgeRecord& e) {
           {"confidence", e.confidence}, {"quality", e.quality},
           {"icp_rmse_m", e.icp_rmse_m}, {"degenerate_along_axis", e.degenerate_along_axis},
           {"weak_direction", e.weak_direction}, {"time_ms", {{"axis", e.axis_ms}, {"total", e.total_ms}}},
-          {"T_base_scan", matrix_json(e.T_base_scan)}};
+          {"T_base_scan", matrix_json(e.T_base_scan)}, {"hypotheses", hypotheses_json(e.hypotheses)},
+          {"hypothesis_used", e.hypothesis_used}, {"decision", e.decision}};
 }
 
 EdgeRecord edge_from_json(const json& j, const std::string& subject) {
@@ -77,7 +85,109 @@ EdgeRecord edge_from_json(const json& j, const std::string& subject) {
   e.axis_ms = j.at("time_ms").at("axis").get<double>();
   e.total_ms = j.at("time_ms").at("total").get<double>();
   e.T_base_scan = matrix_from_json(j.at("T_base_scan"), subject);
+  for (const auto& h : j.at("hypotheses")) {
+    const double w = h.at("weight").get<double>();
+    if (!(w > 0.0) || !(w <= 1.0)) throw Error(subject, "a hypothesis weight must be in (0, 1]");
+    e.hypotheses.push_back({matrix_from_json(h.at("T_base_scan"), subject), w, h.at("source").get<std::string>()});
+  }
   return e;
+}
+
+// FNV-1a, 64 bit: the checkpoint's checksum (it detects edits and corruption, not tampering).
+std::string checksum(const std::string& text) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : text) h = (h ^ c) * 1099511628211ull;
+  std::ostringstream s;
+  s << std::hex << std::setw(16) << std::setfill('0') << h;
+  return s.str();
+}
+
+// What identifies the inputs of a run: each scan's path, size and modification time.
+json inputs_json(const std::vector<std::string>& files) {
+  json a = json::array();
+  for (const auto& f : files) {
+    std::error_code ec;
+    const auto size = fs::file_size(f, ec);
+    const auto mtime = fs::last_write_time(f, ec).time_since_epoch().count();
+    a.push_back({{"path", io::valid_utf8(f)}, {"size", ec ? 0 : size}, {"mtime", ec ? 0 : mtime}});
+  }
+  return a;
+}
+
+// The name of the first field of `a` that differs from `b` (both objects), for the refusal message.
+std::string first_difference(const json& a, const json& b) {
+  for (auto it = b.begin(); it != b.end(); ++it)
+    if (!a.contains(it.key()) || a[it.key()] != it.value()) return it.key();
+  for (auto it = a.begin(); it != a.end(); ++it)
+    if (!b.contains(it.key())) return it.key();
+  return "";
+}
+
+// The registrations of a checkpoint written by a run with `run_id` over `n` scans; throws
+// slidemap::Error naming the file and the problem when it is unreadable, edited, or from another run.
+std::vector<EdgeRecord> read_checkpoint(const std::string& path, const json& run_id, std::size_t n) {
+  json cp;
+  try {
+    std::ifstream in(path);
+    cp = json::parse(in);
+  } catch (const std::exception& e) {
+    throw Error(path, std::string("unreadable checkpoint: ") + e.what());
+  }
+  if (!cp.is_object() || cp.value("slidemap_checkpoint", 0) != 2 || !cp.contains("run") || !cp.contains("edges") ||
+      !cp.contains("checksum") || !cp["edges"].is_array())
+    throw Error(path, "is not a slidemap map checkpoint (version 2); drop --resume to start over");
+  if (cp["checksum"] != checksum(cp["run"].dump() + cp["edges"].dump()))
+    throw Error(path, "was edited or is corrupt (its checksum does not match); drop --resume to start over");
+  if (cp["run"] != run_id) {
+    const std::string field = cp["run"].is_object() ? first_difference(cp["run"], run_id) : "run";
+    throw Error(path, "was written by a run with other " + (field.empty() ? std::string("settings") : field) +
+                          (field == "inputs" ? " (a scan was added, removed, moved or modified)" : "") + "; drop --resume to start over");
+  }
+  std::vector<EdgeRecord> edges;
+  try {
+    for (const auto& j : cp["edges"]) {
+      EdgeRecord e = edge_from_json(j, path);
+      if (!(e.base < e.scan && e.scan < n)) throw Error(path, "an edge joins scans out of the sequence");
+      edges.push_back(std::move(e));
+    }
+  } catch (const json::exception& e) {
+    throw Error(path, std::string("a malformed edge: ") + e.what());
+  }
+  return edges;
+}
+
+// Every file `slidemap map` writes into its --out folder; manifest.json is written last.
+const std::vector<std::string> kMapOutputs = {"poses_kitti.txt", "poses_tum.txt", "poses_odometry_kitti.txt", "map.ply", "map.pcd",
+                                              "map_top.png",     "map_side.png",  "report.json",              "manifest.json"};
+
+// Before a run writes into `out`: the outputs of an earlier run there are removed (they belong to
+// other results; the checkpoint stays for --resume), and so are the temporaries of a write that was
+// killed (".NAME.XXXXXX", geometry/io/atomic_file.hpp).
+void clear_previous_outputs(const fs::path& out) {
+  std::error_code ec;
+  for (const auto& name : kMapOutputs) fs::remove(out / name, ec);
+  for (const auto& entry : fs::directory_iterator(out, ec)) {
+    const std::string f = entry.path().filename().string();
+    for (const auto& name : kMapOutputs)
+      if (f.size() == name.size() + 8 && f[0] == '.' && f.compare(1, name.size(), name) == 0 && f[name.size() + 1] == '.')
+        fs::remove(entry.path(), ec);
+    if (f.size() == std::string("checkpoint.json").size() + 8 && f.compare(0, 17, ".checkpoint.json.") == 0) fs::remove(entry.path(), ec);
+  }
+}
+
+// The manifest names every output with its size and checksum; it is written last, so a folder
+// without one holds an interrupted run's outputs, and one whose files do not match was changed.
+void write_manifest(const fs::path& out) {
+  json files = json::array();
+  for (const auto& name : kMapOutputs) {
+    if (name == "manifest.json" || !fs::exists(out / name)) continue;
+    std::ifstream in(out / name, std::ios::binary);
+    std::ostringstream data;
+    data << in.rdbuf();
+    files.push_back({{"file", name}, {"bytes", data.str().size()}, {"fnv1a64", checksum(data.str())}});
+  }
+  io::write_text_atomically((out / "manifest.json").string(),
+                            json({{"slidemap_version", SLIDEMAP_VERSION}, {"complete", true}, {"outputs", files}}).dump(2) + "\n");
 }
 
 // The files `slidemap map` writes that a folder listing could take for scans (the others are
@@ -144,6 +254,20 @@ void print_ignored(const std::string& label, const std::vector<io::IgnoredFile>&
   if (ignored.size() > kShown) std::cerr << "slidemap " << label << ": ... and " << ignored.size() - kShown << " more ignored files\n";
 }
 
+// Says what the map left out and why: scans it could not use or place, registrations it rejected.
+void print_decisions(const std::string& label, const MapResult& r, const std::vector<std::string>& files) {
+  constexpr std::size_t kShown = 20;
+  std::size_t shown = 0;
+  for (std::size_t i = 0; i < r.scan_status.size(); ++i)
+    if (!r.scan_reason[i].empty() && shown++ < kShown)
+      std::cerr << "slidemap " << label << ": scan " << i << " (" << io::valid_utf8(files[i]) << ") " << r.scan_status[i] << ": " << r.scan_reason[i] << "\n";
+  for (const auto& e : r.edges)
+    if (!e.hypotheses.empty() && !e.used && shown++ < kShown)
+      std::cerr << "slidemap " << label << ": " << (e.loop ? "loop " : "pair ") << e.base << " -> " << e.scan << " (" << e.status
+                << ") not used: " << e.decision << "\n";
+  if (shown > kShown) std::cerr << "slidemap " << label << ": ... " << shown - kShown << " more in report.json\n";
+}
+
 }  // namespace
 
 ScanInputs resolve_scan_inputs(const std::vector<std::string>& inputs, const std::string& glob, const std::string& out) {
@@ -196,6 +320,7 @@ MapRunSummary run_map(const MapRunOptions& o) {
   if (o.last_k < 1) throw Error("--last", "must be at least 1");
   config.last_k = o.last_k;
   config.loop_closure = o.loop_closure;
+  config.predict_prior = o.predict;
   if (o.icp_init != "identity" && o.icp_init != "velocity") throw Error("--icp-init", "expected identity or velocity");
   config.icp_init = o.icp_init == "velocity" ? IcpInit::ConstantVelocity : IcpInit::Identity;
   if (!(o.map_voxel_m > 0.0)) throw Error("--map-voxel", "must be positive");
@@ -209,22 +334,14 @@ MapRunSummary run_map(const MapRunOptions& o) {
   if (fs::exists(o.out) && !fs::is_directory(o.out)) throw Error(o.out, "exists and is not a folder");
   fs::create_directories(o.out);
   const fs::path out(o.out);
+  clear_previous_outputs(out);
 
-  json run_id = {{"inputs", summary.files}, {"method", o.method}, {"last_k", o.last_k}, {"loop_closure", o.loop_closure},
-                 {"icp_init", o.icp_init}, {"config", pair_config_to_json(config.pair)}};
+  json run_id = {{"inputs", inputs_json(summary.files)}, {"method", o.method}, {"last_k", o.last_k}, {"loop_closure", o.loop_closure},
+                 {"icp_init", o.icp_init}, {"predict", o.predict}, {"config", pair_config_to_json(config.pair)}};
   const std::string checkpoint_path = (out / "checkpoint.json").string();
   std::vector<EdgeRecord> finished;
   if (o.resume && fs::exists(checkpoint_path)) {
-    json cp;
-    try {
-      std::ifstream in(checkpoint_path);
-      cp = json::parse(in);
-    } catch (const std::exception& e) {
-      throw Error(checkpoint_path, std::string("unreadable checkpoint: ") + e.what());
-    }
-    if (!cp.contains("run") || cp["run"] != run_id)
-      throw Error(checkpoint_path, "was written by a run with other inputs or settings; drop --resume to start over");
-    for (const auto& e : cp.at("edges")) finished.push_back(edge_from_json(e, checkpoint_path));
+    finished = read_checkpoint(checkpoint_path, run_id, n);
     summary.reused = finished.size();
     std::cerr << "slidemap " << o.label << ": resuming, " << finished.size() << " registrations from the checkpoint\n";
   } else if (o.resume) {
@@ -236,8 +353,9 @@ MapRunSummary run_map(const MapRunOptions& o) {
   MapCallbacks callbacks;
   callbacks.progress = [&](const MapProgress& p) { progress(p); };
   callbacks.checkpoint = [&](const std::vector<EdgeRecord>& edges) {
-    json cp = {{"slidemap_checkpoint", 1}, {"run", run_id}, {"edges", json::array()}};
+    json cp = {{"slidemap_checkpoint", 2}, {"run", run_id}, {"edges", json::array()}};
     for (const auto& e : edges) cp["edges"].push_back(edge_json(e));
+    cp["checksum"] = checksum(cp["run"].dump() + cp["edges"].dump());
     io::write_text_atomically(checkpoint_path, cp.dump() + "\n");
   };
   std::cerr << "slidemap " << o.label << ": " << n << " scans, method " << o.method << ", last " << o.last_k
@@ -273,10 +391,19 @@ MapRunSummary run_map(const MapRunOptions& o) {
   report["map_voxel_m"] = o.map_voxel_m;
   report["map_points"] = map.cloud.size();
   report["scan_status"] = r.scan_status;
-  std::size_t fallback = 0, weak = 0;
-  for (const auto& s : r.scan_status) fallback += s == "fallback", weak += s == "weak";
-  report["fallback_scans"] = fallback;
+  json reasons = json::object();
+  for (std::size_t i = 0; i < n; ++i)
+    if (!r.scan_reason[i].empty()) reasons[std::to_string(i)] = {{"file", io::valid_utf8(summary.files[i])}, {"status", r.scan_status[i]}, {"reason", r.scan_reason[i]}};
+  report["scan_problems"] = reasons;
+  std::size_t unplaced = 0, failed = 0, weak = 0, rejected = 0;
+  for (const auto& s : r.scan_status) unplaced += s == "unplaced", failed += s == "failed", weak += s == "weak";
+  for (const auto& e : r.edges) rejected += !e.loop && !e.hypotheses.empty() && !e.used;
+  report["gaps"] = r.gaps;
+  report["unplaced_scans"] = unplaced;
+  report["failed_scans"] = failed;
   report["weak_scans"] = weak;
+  report["rejected_pairs"] = rejected;
+  report["allow_gaps"] = o.allow_gaps;
   json pairs = json::array(), loops = json::array();
   for (const auto& e : r.edges) (e.loop ? loops : pairs).push_back(edge_json(e));
   report["pairs"] = pairs;
@@ -300,7 +427,10 @@ MapRunSummary run_map(const MapRunOptions& o) {
   report["time_s"] = {{"mapping", r.seconds}, {"total", summary.seconds}};
   report["config"] = run_id["config"];
   io::write_text_atomically((out / "report.json").string(), report.dump(2) + "\n");
-  std::cerr << "slidemap " << o.label << ": " << n << " scans, " << fallback << " fallback, " << weak << " weak";
+  write_manifest(out);
+  print_decisions(o.label, r, summary.files);
+  std::cerr << "slidemap " << o.label << ": " << n << " scans, " << weak << " weak, " << unplaced << " unplaced, " << failed
+            << " failed, " << rejected << " registrations rejected";
   if (o.loop_closure) std::cerr << ", " << r.loops_accepted << "/" << r.loop_candidates << " loop closures";
   std::cerr << ", " << map.cloud.size() << " map points -> " << o.out << " (" << std::fixed << std::setprecision(1)
             << summary.seconds << " s)\n"
@@ -326,10 +456,14 @@ Command add_map_command(CLI::App& root) {
       ->capture_default_str();
   app->add_option("--config", opt->config, "JSON file of registration settings (as `slidemap register --json` echoes)");
   app->add_option("--set", opt->settings, "One registration setting key=value (repeatable)");
-  app->add_option("--last", opt->last_k, "Register each scan to the last K scans and keep the most trustworthy")
+  app->add_option("--last", opt->last_k, "Register each scan to the last K scans; the map keeps the links that agree with each other")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
   app->add_flag("--loop-closure", opt->loop_closure, "Detect revisits, verify them by fusion, optimise a robust pose graph");
+  app->add_flag("!--no-predict", opt->predict,
+                "Fusion does not verify the pose the placement so far predicts (the previous motion repeated) as a hypothesis");
+  app->add_flag("--allow-gaps", opt->allow_gaps,
+                "Exit 0 even when some scans could not be used or placed (they are listed in report.json)");
   app->add_flag("--resume", opt->resume, "Continue from DIR/checkpoint.json without redoing finished registrations");
   app->add_option("--icp-init", opt->icp_init, "ICP start: identity (the thesis's baseline) or velocity (constant velocity)")
       ->check(CLI::IsMember({"identity", "velocity"}))
@@ -342,7 +476,13 @@ Command add_map_command(CLI::App& root) {
               for (const auto& f : in.files) std::cout << f << "\n";
               return kExitOk;
             }
-            run_map(*opt);
+            const MapRunSummary m = run_map(*opt);
+            if (m.result.gaps > 0 && !opt->allow_gaps) {
+              std::cerr << "slidemap: error: " << opt->out << ": " << m.result.gaps << " of " << m.files.size()
+                        << " scans could not be placed (see report.json \"scan_problems\"); the outputs are written, "
+                           "--allow-gaps accepts a map with gaps\n";
+              return kExitBadInput;
+            }
             return kExitOk;
           }};
 }

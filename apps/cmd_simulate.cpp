@@ -99,6 +99,7 @@ Command add_simulate_command(CLI::App& root) {
     std::uint64_t seed = 1;
     std::optional<int> scans;
     double spacing = sim::PathConfig{}.spacing_m;
+    std::optional<double> turn_offset;
     std::optional<sim::ScannerType> scanner;
     std::optional<sim::Finish> finish;
     std::optional<double> noise, slip;
@@ -114,6 +115,10 @@ Command add_simulate_command(CLI::App& root) {
   app->add_option("--seed", opt->seed, "Seed for layout, texture, path and noise")->default_val(1);
   app->add_option("--scans", opt->scans, "Number of scans (default 23)")->check(CLI::Range(1, 10000));
   app->add_option("--spacing", opt->spacing, "Distance between stops (m)")->check(finite_in(0.05, 50.0))->default_val(opt->spacing);
+  app->add_option("--turn-offset", opt->turn_offset,
+                  "Up and back: distance (m) from the last stop up to the first stop back (the robot turns while driving; "
+                  "default half a spacing)")
+      ->check(finite_in(0.0, 1000.0));
   const std::map<std::string, sim::ScannerType> scanners{{"nod", sim::ScannerType::Nod}, {"omni", sim::ScannerType::Omni}};
   app->add_option("--scanner", opt->scanner, "nod (default; omni for hall and survey) or omni")
       ->transform(CLI::CheckedTransformer(scanners, CLI::ignore_case))
@@ -145,6 +150,7 @@ Command add_simulate_command(CLI::App& root) {
             sim::SequenceConfig sc;
             sc.seed = opt->seed;
             sc.path.spacing_m = opt->spacing;
+            if (opt->turn_offset) sc.path.turn_offset_m = *opt->turn_offset;
             sc.path.up_and_back = wname == "tunnel" && !opt->forward;
             if (opt->scans) sc.path.scans = *opt->scans;
             sc.scanner.type = opt->scanner.value_or(wname == "hall" || wname == "survey" ? sim::ScannerType::Omni : sim::ScannerType::Nod);
@@ -247,7 +253,7 @@ Command add_simulate_command(CLI::App& root) {
             meta["noise"] = {{"range_sigma_m", s.noise.range_sigma_m}, {"range_sigma_per_m", s.noise.range_sigma_per_m},
                              {"range_resolution_m", s.noise.range_resolution_m}, {"grazing_start_deg", s.noise.grazing_start_deg},
                              {"grazing_full_deg", s.noise.grazing_full_deg}, {"intensity_noise", s.noise.intensity_noise}};
-            meta["path"] = {{"scans", p.scans}, {"spacing_m", p.spacing_m}, {"start_m", p.start_m}, {"up_and_back", p.up_and_back},
+            meta["path"] = {{"scans", p.scans}, {"spacing_m", p.spacing_m}, {"start_m", p.start_m}, {"up_and_back", p.up_and_back}, {"turn_offset_m", p.turn_offset_m},
                             {"heading_sigma_deg", p.heading_sigma_deg}, {"lateral_sigma_m", p.lateral_sigma_m},
                             {"along_sigma_m", p.along_sigma_m}, {"tilt_sigma_deg", p.tilt_sigma_deg},
                             {"sensor_height_m", p.sensor_height_m}};

@@ -22,6 +22,8 @@ struct MapRunOptions {
   int last_k = 1;
   bool loop_closure = false;
   bool resume = false;
+  bool allow_gaps = false;
+  bool predict = true;              ///< fusion also verifies the placement's prediction (MapConfig::predict_prior); `--no-predict`          ///< `--allow-gaps`: a map with unplaced or failed scans exits 0
   std::string icp_init = "identity";  ///< identity | velocity
   double map_voxel_m = 0.05;
   std::string label = "map";        ///< progress prefix

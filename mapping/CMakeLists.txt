@@ -2,6 +2,7 @@
 # Ceres (Debian's libceres-dev, 2.1) solves the pose graph.
 find_package(Ceres REQUIRED)
 add_library(slidemap_mapping
+  consistent_selection.cpp
   pose_graph.cpp
   synthetic_graph.cpp
   mapper.cpp

@@ -36,7 +36,8 @@ std::vector<Eigen::Isometry3d> plan_scan_poses(const World& world, const PathCon
   for (int i = 0; i < pc.scans; ++i) {
     std::mt19937_64 rng(derive_seed(seed, 0x9A7, static_cast<std::uint64_t>(i)));
     const bool back = i >= n_up;
-    double s = back ? reach - (i - n_up + 0.5) * pc.spacing_m : pc.start_m + i * pc.spacing_m;
+    const double turn_offset = pc.turn_offset_m < 0.0 ? 0.5 * pc.spacing_m : pc.turn_offset_m;
+    double s = back ? reach - turn_offset - (i - n_up) * pc.spacing_m : pc.start_m + i * pc.spacing_m;
     s = std::clamp(s + clamped_normal(rng, pc.along_sigma_m), 0.5, L - 0.5);
     Eigen::Vector3d t = polyline_tangent(world.drive_path, s);
     if (back) t = -t;

@@ -18,7 +18,10 @@ struct PathConfig {
   int scans = 23;                     ///< stops (the thesis's tunnel run has 23)
   double spacing_m = 2.5;             ///< distance driven between stops
   double start_m = 3.0;               ///< arc length of the first stop along the drive path
-  bool up_and_back = true;            ///< drive up, turn, come back (offset by half a spacing)
+  bool up_and_back = true;            ///< drive up, turn, come back
+  /// Up and back: the first stop back is this far (m) back from the last stop up (the robot turns
+  /// while driving); negative = half a spacing.
+  double turn_offset_m = -1.0;
   double heading_sigma_deg = 3.0;     ///< heading error std (clamped to 2.5 sigma)
   double lateral_sigma_m = 0.05;      ///< sideways offset std (clamped to the world's free width)
   double along_sigma_m = 0.15;        ///< along-track stop jitter std

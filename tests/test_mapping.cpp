@@ -10,7 +10,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <functional>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -20,11 +22,14 @@
 #include <string>
 #include <thread>
 
+#include <nlohmann/json.hpp>
+
 #include "geometry/error.hpp"
 #include "geometry/io/cloud_io.hpp"
 #include "geometry/io/png.hpp"
 #include "geometry/io/poses.hpp"
 #include "geometry/transform.hpp"
+#include "mapping/consistent_selection.hpp"
 #include "mapping/evaluation.hpp"
 #include "mapping/mapper.hpp"
 #include "mapping/pose_graph.hpp"
@@ -52,6 +57,177 @@ fs::path temp_dir(const std::string& name) {
   const fs::path d = slidemap::testing::process_temp_root("mapping") / name;
   fs::create_directories(d);
   return d;
+}
+
+// An up-and-back drive of n stops with a turn (with `turn_offset_m` of translation) in the middle:
+// the ground truth of the selection tests.
+std::vector<Eigen::Isometry3d> up_and_back_truth(std::size_t n, double spacing, double turn_offset_m, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> jitter(0.0, 0.05), yaw(0.0, 0.03);
+  std::vector<Eigen::Isometry3d> T;
+  const std::size_t up = (n + 1) / 2;
+  for (std::size_t i = 0; i < n; ++i) {
+    const bool back = i >= up;
+    const double x = back ? (up - 1) * spacing - turn_offset_m - double(i - up) * spacing : double(i) * spacing;
+    T.push_back(make_isometry(yaw(rng) * 0.3, yaw(rng) * 0.3, (back ? M_PI : 0.0) + yaw(rng), {x + jitter(rng), jitter(rng), 0.4}));
+  }
+  return T;
+}
+
+// The true relative transform with a registration's centimetre error.
+Eigen::Isometry3d measured(const std::vector<Eigen::Isometry3d>& gt, std::size_t a, std::size_t b, std::mt19937_64& rng) {
+  std::normal_distribution<double> t(0.0, 0.003), r(0.0, 0.001);  // a good registration's error
+  return gt[a].inverse() * gt[b] * make_isometry(r(rng), r(rng), r(rng), {t(rng), t(rng), t(rng)});
+}
+
+// The pairs of the last k scans, each with its true answer (weight 1).
+std::vector<CandidateEdge> true_edges(const std::vector<Eigen::Isometry3d>& gt, std::size_t k, std::mt19937_64& rng) {
+  std::vector<CandidateEdge> edges;
+  for (std::size_t i = 1; i < gt.size(); ++i)
+    for (std::size_t j = i - std::min(i, k); j < i; ++j) edges.push_back({j, i, {{measured(gt, j, i, rng), 1.0, "answer"}}});
+  return edges;
+}
+
+CandidateEdge* edge_of(std::vector<CandidateEdge>& edges, std::size_t a, std::size_t b) {
+  for (auto& e : edges)
+    if (e.base == a && e.scan == b) return &e;
+  return nullptr;
+}
+
+double max_position_error(const std::vector<Eigen::Isometry3d>& est, const std::vector<Eigen::Isometry3d>& gt) {
+  double m = 0;
+  // The selection places scan 0 at the identity.
+  for (std::size_t i = 0; i < gt.size(); ++i) m = std::max(m, (est[i].translation() - (gt[0].inverse() * gt[i]).translation()).norm());
+  return m;
+}
+
+// The selection on a 23-scan up-and-back drive whose pairs include confident wrong answers: two
+// reversed (the new scan turned 180 deg), two slid by metres along the tunnel, one at the turn, each
+// the registration's only answer with full weight. The placement must match the truth as closely as
+// without them, and none of the wrong answers may be chosen.
+TEST(ConsistentSelection, InjectedWrongEdgesDoNotMoveTheMap) {
+  for (double turn_offset : {0.0, 1.0, 2.0, 5.0}) {
+    const auto gt = up_and_back_truth(23, 2.5, turn_offset, 7);
+    std::mt19937_64 rng(11);
+    std::vector<CandidateEdge> clean = true_edges(gt, 3, rng);
+    std::vector<CandidateEdge> dirty = clean;
+    const Eigen::Isometry3d flip = make_isometry(0, 0, M_PI, {0, 0, 0});
+    const std::vector<std::pair<std::size_t, std::size_t>> wrong = {{4, 5}, {15, 16}, {7, 9}, {18, 19}, {11, 12}};
+    edge_of(dirty, 4, 5)->hypotheses[0].T_base_scan = edge_of(dirty, 4, 5)->hypotheses[0].T_base_scan * flip;
+    edge_of(dirty, 15, 16)->hypotheses[0].T_base_scan = edge_of(dirty, 15, 16)->hypotheses[0].T_base_scan * flip;
+    edge_of(dirty, 7, 9)->hypotheses[0].T_base_scan.translation().x() += 3.0;
+    edge_of(dirty, 18, 19)->hypotheses[0].T_base_scan.translation().x() -= 4.0;
+    // At the turn (scan 11 is the last one out, 12 the first one back): the "no turn" answer.
+    edge_of(dirty, 11, 12)->hypotheses[0].T_base_scan.linear() = Eigen::Matrix3d::Identity();
+    const SelectionResult a = select_consistent(gt.size(), clean);
+    const SelectionResult b = select_consistent(gt.size(), dirty);
+    // Placed right: within the consistency tolerance (the chained placement drifts by centimetres).
+    EXPECT_LT(max_position_error(a.T_world, gt), 0.25) << "turn offset " << turn_offset;
+    EXPECT_LT(max_position_error(b.T_world, gt), 0.25) << "turn offset " << turn_offset;
+    // The map, as the mapper makes it: the pose graph over the chosen hypotheses.
+    auto optimise = [&](const SelectionResult& r, const std::vector<CandidateEdge>& edges) {
+      std::vector<PoseGraphEdge> g;
+      for (std::size_t k = 0; k < edges.size(); ++k)
+        if (r.chosen[k] >= 0) g.push_back({edges[k].base, edges[k].scan, edges[k].hypotheses[std::size_t(r.chosen[k])].T_base_scan, 0.01, 0.003, std::nullopt});
+      return optimize_pose_graph(r.T_world, g).T_world;
+    };
+    const auto map_a = optimise(a, clean), map_b = optimise(b, dirty);
+    EXPECT_LT(max_position_error(map_a, gt), 0.06) << "turn offset " << turn_offset;
+    for (std::size_t i = 0; i < gt.size(); ++i) {
+      EXPECT_TRUE(b.placed[i]) << i;
+      EXPECT_LT((map_a[i].translation() - map_b[i].translation()).norm(), 0.01) << "scan " << i << ", turn " << turn_offset;
+    }
+    for (std::size_t k = 0; k < dirty.size(); ++k) {
+      const bool is_wrong = std::count(wrong.begin(), wrong.end(), std::make_pair(dirty[k].base, dirty[k].scan)) > 0;
+      EXPECT_EQ(b.chosen[k], is_wrong ? -1 : 0) << dirty[k].base << " -> " << dirty[k].scan << ", turn " << turn_offset;
+    }
+  }
+}
+
+// Ambiguous pairs (the true and the reversed answer, alike in weight, in either order) are settled
+// by their neighbours; a scan every pair into which was refused is placed from its pairs to later
+// scans; a scan no pair reaches stays unplaced.
+TEST(ConsistentSelection, AmbiguousPairsAreSettledAndGapsReported) {
+  const auto gt = up_and_back_truth(15, 2.0, 1.0, 3);
+  std::mt19937_64 rng(5);
+  std::vector<CandidateEdge> edges = true_edges(gt, 3, rng);
+  const Eigen::Isometry3d flip = make_isometry(0, 0, M_PI, {0, 0, 0});
+  for (std::size_t i : {3u, 6u, 9u}) {
+    CandidateEdge* e = edge_of(edges, i - 1, i);
+    const WeightedHypothesis truth = e->hypotheses[0];
+    e->hypotheses = {{truth.T_base_scan * flip, 0.6, "slide"}, {truth.T_base_scan, 0.55, "features"}};
+  }
+  // Scan 5: every pair into it refused (its pairs to scans 6-8 stand).
+  for (std::size_t j : {2u, 3u, 4u}) edge_of(edges, j, 5)->hypotheses.clear();
+  const SelectionResult r = select_consistent(gt.size(), edges);
+  EXPECT_LT(max_position_error(r.T_world, gt), 0.25);
+  for (std::size_t i : {3u, 6u, 9u}) {
+    for (std::size_t k = 0; k < edges.size(); ++k)
+      if (edges[k].base == i - 1 && edges[k].scan == i) EXPECT_EQ(r.chosen[k], 1) << "pair into " << i;
+  }
+  EXPECT_TRUE(r.placed[5]);
+
+  // The last scan: no pair at all, so it is unplaced.
+  std::vector<CandidateEdge> cut;
+  for (const auto& e : edges)
+    if (e.scan != 14) cut.push_back(e);
+  const SelectionResult g = select_consistent(gt.size(), cut);
+  EXPECT_FALSE(g.placed[14]);
+  for (std::size_t i = 0; i < 14; ++i) EXPECT_TRUE(g.placed[i]) << i;
+}
+
+// A brute-force oracle on short sequences: every assignment of one hypothesis (or none) per scan's
+// first pair, the best total weight of consistent hypotheses; the beam must reach it.
+TEST(ConsistentSelection, BeamReachesTheBruteForceOptimum) {
+  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+    const auto gt = up_and_back_truth(6, 2.0, 1.0, seed);
+    std::mt19937_64 rng(seed * 31);
+    std::vector<CandidateEdge> edges = true_edges(gt, 2, rng);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    for (auto& e : edges) {
+      if (u(rng) < 0.4) e.hypotheses.push_back({e.hypotheses[0].T_base_scan * make_isometry(0, 0, M_PI, {0, 0, 0}), 0.2 + 0.8 * u(rng), "slide"});
+      if (u(rng) < 0.3) std::swap(e.hypotheses[0].weight, e.hypotheses.back().weight);
+    }
+    // Brute force: placements from every chain of hypotheses of the (i-1, i) pairs.
+    const SelectionConfig c;
+    double best = -1;
+    std::vector<std::size_t> choice(6, 0);
+    std::function<void(std::size_t, std::vector<Eigen::Isometry3d>&)> rec = [&](std::size_t i, std::vector<Eigen::Isometry3d>& T) {
+      if (i == gt.size()) {
+        double score = 0;
+        for (const auto& e : edges) {
+          double w = 0;
+          for (const auto& h : e.hypotheses)
+            if (placements_agree(T[e.base] * h.T_base_scan, T[e.scan], c)) w = std::max(w, h.weight);
+          score += w;
+        }
+        best = std::max(best, score);
+        return;
+      }
+      std::vector<Eigen::Isometry3d> options;
+      for (const auto& e : edges)
+        if (e.scan == i)
+          for (const auto& h : e.hypotheses) options.push_back(T[e.base] * h.T_base_scan);
+      for (const auto& P : options) {
+        T.push_back(P);
+        rec(i + 1, T);
+        T.pop_back();
+      }
+    };
+    std::vector<Eigen::Isometry3d> T0 = {Eigen::Isometry3d::Identity()};
+    rec(1, T0);
+    const SelectionResult r = select_consistent(gt.size(), edges);
+    EXPECT_NEAR(r.score, best, 1e-9) << "seed " << seed;
+  }
+}
+
+TEST(ConsistentSelection, BadInputIsAnError) {
+  EXPECT_THROW(select_consistent(3, {{2, 1, {}}}), Error);
+  EXPECT_THROW(select_consistent(3, {{0, 3, {}}}), Error);
+  EXPECT_THROW(select_consistent(3, {{0, 1, {{Eigen::Isometry3d::Identity(), 0.0, ""}}}}), Error);
+  SelectionConfig c;
+  c.beam_width = 0;
+  EXPECT_THROW(select_consistent(3, {}, c), Error);
 }
 
 // A short simulated tunnel sequence (one way: the up-and-back turnaround is a known weak pair, see
@@ -423,6 +599,61 @@ TEST_F(SimulatedTunnel, ResumeAfterKillGivesTheSamePoses) {
   ASSERT_EQ(code, 0) << out;
   EXPECT_NE(out.find("\"pair_error_cm\""), std::string::npos);
   EXPECT_NE(out.find("\"ate_m\""), std::string::npos);
+}
+
+// One unusable scan in a sequence (a single point): the map goes on without it, names the file and
+// the reason in report.json, places every other scan against ground truth, and exits 1 unless
+// --allow-gaps. The outputs' manifest lists them; an edited checkpoint is refused on --resume.
+TEST_F(SimulatedTunnel, BadScanIsAGapAndTheMapGoesOn) {
+  const fs::path in = temp_dir("gap_in"), out = temp_dir("gap_out");
+  const auto files = scans();
+  for (const auto& f : files) fs::copy_file(f, in / fs::path(f).filename());
+  const fs::path bad = in / fs::path(files[3]).filename();
+  PointCloud one;
+  one.points = {{1.0f, 2.0f, 3.0f}};
+  io::write_cloud(bad.string(), one);
+  const std::string bin = SLIDEMAP_BINARY;
+  int code = 0;
+  std::string log = run(bin + " map " + in.string() + " --out " + out.string(), &code);
+  EXPECT_EQ(code, 1) << log;
+  EXPECT_NE(log.find(bad.filename().string()), std::string::npos) << log;
+  EXPECT_NE(log.find("--allow-gaps"), std::string::npos) << log;
+  EXPECT_TRUE(fs::exists(out / "manifest.json"));
+  log = run(bin + " map " + in.string() + " --out " + out.string() + " --allow-gaps", &code);
+  ASSERT_EQ(code, 0) << log;
+  std::ifstream rep_in(out / "report.json");
+  const auto rep = nlohmann::json::parse(rep_in);
+  EXPECT_EQ(rep["gaps"].get<int>(), 1);
+  EXPECT_EQ(rep["scan_status"][3].get<std::string>(), "failed");
+  EXPECT_NE(rep["scan_problems"]["3"]["reason"].get<std::string>().find("1 points"), std::string::npos);
+  // Every other scan where the simulator put it (the map's frame is scan 0's).
+  const auto gt = io::read_poses((fs::path(dir_) / "poses_kitti.txt").string());
+  const auto est = io::read_kitti_poses((out / "poses_kitti.txt").string());
+  for (std::size_t i = 0; i < gt.size(); ++i)
+    if (i != 3) EXPECT_LT(((gt[0].inverse() * gt[i]).translation() - est[i].translation()).norm(), 0.15) << "scan " << i;
+  // The manifest names every output with its size.
+  std::ifstream man_in(out / "manifest.json");
+  const auto man = nlohmann::json::parse(man_in);
+  std::size_t listed = 0;
+  for (const auto& o : man["outputs"]) {
+    EXPECT_EQ(o["bytes"].get<std::uintmax_t>(), fs::file_size(out / o["file"].get<std::string>())) << o["file"];
+    ++listed;
+  }
+  EXPECT_GE(listed, 7u);
+  // An edited checkpoint (a transform changed by a kilometre) is refused, saying so.
+  std::ifstream cp_in(out / "checkpoint.json");
+  std::stringstream cp;
+  cp << cp_in.rdbuf();
+  std::string text = cp.str();
+  const auto at_t = text.find("\"T_base_scan\":[");
+  ASSERT_NE(at_t, std::string::npos);
+  text.insert(at_t + 15, "1000");
+  std::ofstream(out / "checkpoint.json") << text;
+  log = run(bin + " map " + in.string() + " --out " + out.string() + " --allow-gaps --resume", &code);
+  EXPECT_EQ(code, 1) << log;
+  EXPECT_NE(log.find("checksum"), std::string::npos) << log;
+  fs::remove_all(in);
+  fs::remove_all(out);
 }
 
 TEST(MapCli, BadInputGivesCleanErrors) {
