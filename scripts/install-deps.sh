@@ -13,7 +13,7 @@ packages=(
   # tests: PCL's and Open3D's own readers/writers for round trips, matplotlib for figures
   pcl-tools python3-open3d python3-matplotlib python3-numpy
   # the Python module (python/) and its pytest suite
-  pybind11-dev python3-pybind11 python3-pytest
+  pybind11-dev python3-pybind11 python3-pytest python3-pip python3-setuptools python3-wheel
   # fuzzing: clang with libFuzzer and the sanitizer runtime
   clang libclang-rt-14-dev
 )

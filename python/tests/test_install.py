@@ -20,3 +20,20 @@ def test_cmake_install(tmp_path):
                           "print(slidemap.PairConfig().min_fit)"], env=env, capture_output=True, text=True, check=True,
                          cwd=tmp_path).stdout.split()
     assert out[0].startswith(str(tmp_path)) and float(out[1]) > 0
+
+
+def test_pip_install_offline(tmp_path):
+    build = os.environ.get("SLIDEMAP_BUILD_DIR")
+    if not build:
+        pytest.skip("needs SLIDEMAP_BUILD_DIR (ctest sets it)")
+    # Checked in a child: importing setuptools here, after numpy's distutils, fails.
+    if subprocess.run([sys.executable, "-c", "import pip, setuptools, wheel"], capture_output=True).returncode:
+        pytest.skip("needs pip, setuptools and wheel (Debian: python3-pip, python3-setuptools, python3-wheel)")
+    source = os.path.join(os.path.dirname(__file__), "..")
+    env = dict(os.environ, SLIDEMAP_CMAKE_BUILD_DIR=build, PIP_DISABLE_PIP_VERSION_CHECK="1")
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-build-isolation", "--no-deps", "--no-index",
+                    "--target", str(tmp_path / "site"), source], check=True, capture_output=True, env=env)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path / "site"))
+    out = subprocess.run([sys.executable, "-c", "import slidemap; print(slidemap.__file__)"], env=env,
+                         capture_output=True, text=True, check=True, cwd=tmp_path).stdout
+    assert out.startswith(str(tmp_path / "site"))
