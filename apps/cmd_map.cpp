@@ -373,8 +373,13 @@ MapRunSummary run_map(const MapRunOptions& o) {
   const io::MapCloud map = merge_scans(n, load, r.T_world, o.map_voxel_m);
   io::write_map_cloud((out / "map.ply").string(), map);
   io::write_map_cloud((out / "map.pcd").string(), map);
-  io::write_png((out / "map_top.png").string(), render_map(map.cloud, r.T_world, MapView::Top));
-  io::write_png((out / "map_side.png").string(), render_map(map.cloud, r.T_world, MapView::Side));
+  MapMarks marks;
+  for (const auto& e : r.edges)
+    if (!e.hypotheses.empty() && !e.used) marks.rejected_pairs.emplace_back(e.base, e.scan);
+  for (std::size_t i = 0; i < n; ++i)
+    if (r.scan_status[i] == "failed" || r.scan_status[i] == "unplaced") marks.gap_scans.push_back(i);
+  io::write_png((out / "map_top.png").string(), render_map(map.cloud, r.T_world, MapView::Top, {}, marks));
+  io::write_png((out / "map_side.png").string(), render_map(map.cloud, r.T_world, MapView::Side, {}, marks));
 
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   json report;

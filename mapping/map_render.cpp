@@ -129,7 +129,7 @@ io::MapCloud merge_scans(std::size_t n, const std::function<PointCloud(std::size
 }
 
 io::RgbImage render_map(const PointCloud& map, const std::vector<Eigen::Isometry3d>& T_world_scan, MapView view,
-                        const MapImageConfig& config) {
+                        const MapImageConfig& config, const MapMarks& marks) {
   // Projection axes: top = (x, y); side = (main horizontal direction of the path, z).
   Eigen::Vector3d u = Eigen::Vector3d::UnitX(), w = Eigen::Vector3d::UnitY();
   if (view == MapView::Side) {
@@ -182,6 +182,16 @@ io::RgbImage render_map(const PointCloud& map, const std::vector<Eigen::Isometry
     const Eigen::Vector2d a = to_px(T_world_scan[i].translation()), b = to_px(T_world_scan[i + 1].translation());
     draw_line(img, a.x(), a.y(), b.x(), b.y(), {220, 30, 30}, 2);
   }
+  for (const auto& [i, j] : marks.rejected_pairs) {
+    if (i >= T_world_scan.size() || j >= T_world_scan.size()) continue;
+    const Eigen::Vector2d a = to_px(T_world_scan[i].translation()), b = to_px(T_world_scan[j].translation());
+    draw_line(img, a.x(), a.y(), b.x(), b.y(), {240, 140, 0}, 1);
+  }
+  for (std::size_t i : marks.gap_scans)
+    if (i < T_world_scan.size()) {
+      const Eigen::Vector2d a = to_px(T_world_scan[i].translation());
+      draw_dot(img, a.x(), a.y(), 7, {30, 60, 220});
+    }
   for (std::size_t i = 0; i < T_world_scan.size(); ++i) {
     const Eigen::Vector2d a = to_px(T_world_scan[i].translation());
     draw_dot(img, a.x(), a.y(), i == 0 ? 5 : 3, i == 0 ? std::array<std::uint8_t, 3>{20, 160, 20} : std::array<std::uint8_t, 3>{220, 30, 30});

@@ -8,6 +8,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <utility>
 #include <vector>
 
 #include "geometry/io/map_writer.hpp"
@@ -32,9 +33,16 @@ struct MapImageConfig {
 
 enum class MapView { Top, Side };
 
+/// What the mapper decided, drawn over the map: pairs it did not use (orange lines between the two
+/// scans' positions) and scans it could not place or use (blue rings).
+struct MapMarks {
+  std::vector<std::pair<std::size_t, std::size_t>> rejected_pairs;
+  std::vector<std::size_t> gap_scans;
+};
+
 /// Top: x-y density (darker = more points) with the path in red (start green) and a scale bar.
 /// Side: the path's main horizontal direction against z.
 io::RgbImage render_map(const PointCloud& map, const std::vector<Eigen::Isometry3d>& T_world_scan, MapView view,
-                        const MapImageConfig& config = {});
+                        const MapImageConfig& config = {}, const MapMarks& marks = {});
 
 }  // namespace slidemap

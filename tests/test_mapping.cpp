@@ -31,6 +31,7 @@
 #include "geometry/transform.hpp"
 #include "mapping/consistent_selection.hpp"
 #include "mapping/evaluation.hpp"
+#include "mapping/map_render.hpp"
 #include "mapping/mapper.hpp"
 #include "mapping/pose_graph.hpp"
 #include "mapping/synthetic_graph.hpp"
@@ -470,6 +471,34 @@ MapResult map_fusion(const std::vector<std::string>& files) {
 // An up-and-back run whose robot turns round between two stops (scans 4 and 5 face opposite ways and
 // share almost nothing, as the nodding scanner looks forward): the mapper must look back past the
 // turn, and the map must still match the simulator's ground truth.
+// The top view marks a rejected pair by an orange line between its scans and a gap by a blue ring:
+// on an empty map of three poses 10 m apart, the pixel halfway between poses 0 and 2 is orange only
+// when the pair (0, 2) is marked, and pose 1 has blue about it only when it is a gap.
+TEST(MapRender, MarksRejectedPairsAndGaps) {
+  const std::vector<Eigen::Isometry3d> T = {at(0, 0, 0), at(10, 5, 0), at(20, 0, 0)};
+  PointCloud empty;
+  MapImageConfig c;
+  c.max_pixels = 500;
+  const io::RgbImage plain = render_map(empty, T, MapView::Top, c);
+  MapMarks marks;
+  marks.rejected_pairs = {{0, 2}};
+  marks.gap_scans = {1};
+  const io::RgbImage marked = render_map(empty, T, MapView::Top, c, marks);
+  ASSERT_EQ(plain.width, marked.width);
+  // Pixel of a world point: the image spans x 0..20 and y 0..5 inside the margins, top row = max y.
+  const double px = std::max(c.min_pixel_m, 20.0 / (c.max_pixels - 2 * c.margin_px));
+  auto pixel = [&](const io::RgbImage& img, double x, double y) {
+    const int u = int(c.margin_px + x / px), v = int(c.margin_px + (5.0 - y) / px);
+    const std::uint8_t* p = &img.rgb[(std::size_t(v) * std::size_t(img.width) + std::size_t(u)) * 3];
+    return std::array<int, 3>{p[0], p[1], p[2]};
+  };
+  EXPECT_EQ(pixel(plain, 10, 0), (std::array<int, 3>{255, 255, 255}));
+  EXPECT_EQ(pixel(marked, 10, 0), (std::array<int, 3>{240, 140, 0}));
+  const double ring = 5.5 * px;  // between the red dot (3 px) and the ring's edge (7 px)
+  EXPECT_EQ(pixel(plain, 10 + ring, 5), (std::array<int, 3>{255, 255, 255}));
+  EXPECT_EQ(pixel(marked, 10 + ring, 5), (std::array<int, 3>{30, 60, 220}));
+}
+
 TEST(UpAndBackTunnel, TurnaroundIsMappedAgainstGroundTruth) {
   const SimulatedFiles sim = simulate_files("upback", "--scans 10 --seed 3");
   ASSERT_EQ(sim.files.size(), 10u);
