@@ -122,6 +122,9 @@ struct BoxSearch::Impl {
   Tree tree;
   explicit Impl(const std::vector<Eigen::Vector3f>& pts)
       : points(make_points(pts)), tree(Tree::Splitter(kBucketSize), Traits(PointMap(points.data()))) {
+    // An empty tree is never built: CGAL's build dereferences its first point (UBSan: a reference
+    // bound to null), and query() answers an empty cloud before touching the tree.
+    if (points.empty()) return;
     std::vector<std::size_t> ids(points.size());
     for (std::size_t i = 0; i < ids.size(); ++i) ids[i] = i;
     tree.insert(ids.begin(), ids.end());
