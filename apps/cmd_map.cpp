@@ -25,6 +25,7 @@
 #include "geometry/io/png.hpp"
 #include "geometry/io/poses.hpp"
 #include "geometry/io/scan_listing.hpp"
+#include "geometry/io/threedtk.hpp"
 #include "geometry/io/utf8.hpp"
 #include "geometry/transform.hpp"
 #include "mapping/map_render.hpp"
@@ -268,6 +269,23 @@ void print_decisions(const std::string& label, const MapResult& r, const std::ve
   if (shown > kShown) std::cerr << "slidemap " << label << ": ... " << shown - kShown << " more in report.json\n";
 }
 
+// The ground truth of a run: --gt, else the 3DTK .pose file beside every scan (none when a scan has
+// none).
+std::optional<std::vector<Eigen::Isometry3d>> ground_truth(const MapRunOptions& o, const std::vector<std::string>& files) {
+  if (!o.gt.empty()) return io::read_poses(o.gt);
+  std::vector<Eigen::Isometry3d> poses;
+  for (const auto& f : files) {
+    const fs::path p(f);
+    if (p.extension() != ".3d") return std::nullopt;
+    const fs::path pose = fs::path(p).replace_extension(".pose");
+    std::error_code ec;
+    if (!fs::is_regular_file(pose, ec)) return std::nullopt;
+    poses.push_back(io::read_3dtk_pose(pose.string()));
+  }
+  if (poses.empty()) return std::nullopt;
+  return poses;
+}
+
 }  // namespace
 
 ScanInputs resolve_scan_inputs(const std::vector<std::string>& inputs, const std::string& glob, const std::string& out) {
@@ -428,6 +446,13 @@ MapRunSummary run_map(const MapRunOptions& o) {
                               {"drift_closure_m", (r.T_world_odometry.back().translation() - r.T_world.back().translation()).norm()}};
     }
   }
+  if (const auto gt = ground_truth(o, summary.files)) {
+    if (gt->size() != n)
+      throw Error(o.gt.empty() ? "3DTK .pose files" : o.gt, "has " + std::to_string(gt->size()) + " poses for " + std::to_string(n) + " scans");
+    summary.evaluation = evaluate_json(r.T_world, *gt, {});
+    report["evaluation"] = *summary.evaluation;
+    report["evaluation"]["ground_truth"] = o.gt.empty() ? std::string("3DTK .pose files") : io::valid_utf8(o.gt);
+  }
   report["registrations_reused"] = summary.reused;
   report["time_s"] = {{"mapping", r.seconds}, {"total", summary.seconds}};
   report["config"] = run_id["config"];
@@ -437,6 +462,9 @@ MapRunSummary run_map(const MapRunOptions& o) {
   std::cerr << "slidemap " << o.label << ": " << n << " scans, " << weak << " weak, " << unplaced << " unplaced, " << failed
             << " failed, " << rejected << " registrations rejected";
   if (o.loop_closure) std::cerr << ", " << r.loops_accepted << "/" << r.loop_candidates << " loop closures";
+  if (summary.evaluation)
+    std::cerr << ", ATE " << std::fixed << std::setprecision(3) << (*summary.evaluation)["ate_m"]["rmse"].get<double>() << " m against the ground truth"
+              << std::defaultfloat;
   std::cerr << ", " << map.cloud.size() << " map points -> " << o.out << " (" << std::fixed << std::setprecision(1)
             << summary.seconds << " s)\n"
             << std::defaultfloat;
@@ -467,6 +495,8 @@ Command add_map_command(CLI::App& root) {
   app->add_flag("--loop-closure", opt->loop_closure, "Detect revisits, verify them by fusion, optimise a robust pose graph");
   app->add_flag("!--no-predict", opt->predict,
                 "Fusion does not verify the pose the placement so far predicts (the previous motion repeated) as a hypothesis");
+  app->add_option("--gt", opt->gt, "Ground-truth poses (KITTI or TUM): ATE and RPE in report.json and the summary "
+                                   "(3DTK scans with .pose files are evaluated against those without it)");
   app->add_flag("--allow-gaps", opt->allow_gaps,
                 "Exit 0 even when some scans could not be used or placed (they are listed in report.json)");
   app->add_flag("--resume", opt->resume, "Continue from DIR/checkpoint.json without redoing finished registrations");

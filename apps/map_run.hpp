@@ -23,6 +23,9 @@ struct MapRunOptions {
   bool loop_closure = false;
   bool resume = false;
   bool allow_gaps = false;
+  /// Ground truth (KITTI or TUM, T_world_scan, one pose per scan): evaluated into report.json. Without
+  /// it, 3DTK scans with a scanNNN.pose beside every scan are evaluated against those.
+  std::string gt;
   bool predict = true;              ///< fusion also verifies the placement's prediction (MapConfig::predict_prior); `--no-predict`          ///< `--allow-gaps`: a map with unplaced or failed scans exits 0
   std::string icp_init = "identity";  ///< identity | velocity
   double map_voxel_m = 0.05;
@@ -35,6 +38,7 @@ struct MapRunSummary {
   MapResult result;
   double seconds = 0.0;
   std::size_t reused = 0;           ///< registrations taken from the checkpoint
+  std::optional<nlohmann::ordered_json> evaluation;  ///< against the ground truth, when there is one
 };
 
 struct ScanInputs {

@@ -648,10 +648,17 @@ TEST_F(SimulatedTunnel, BadScanIsAGapAndTheMapGoesOn) {
   EXPECT_NE(log.find(bad.filename().string()), std::string::npos) << log;
   EXPECT_NE(log.find("--allow-gaps"), std::string::npos) << log;
   EXPECT_TRUE(fs::exists(out / "manifest.json"));
-  log = run(bin + " map " + in.string() + " --out " + out.string() + " --allow-gaps", &code);
+  log = run(bin + " map " + in.string() + " --out " + out.string() + " --allow-gaps --gt " + (fs::path(dir_) / "poses_kitti.txt").string(), &code);
   ASSERT_EQ(code, 0) << log;
+  EXPECT_NE(log.find("against the ground truth"), std::string::npos) << log;
   std::ifstream rep_in(out / "report.json");
   const auto rep = nlohmann::json::parse(rep_in);
+  EXPECT_EQ(rep["evaluation"]["ate_m"]["count"].get<int>(), 6);
+  {  // the evaluation of the written poses against the given file
+    const TrajectoryErrors t = trajectory_errors(io::read_kitti_poses((out / "poses_kitti.txt").string()),
+                                                 io::read_poses((fs::path(dir_) / "poses_kitti.txt").string()));
+    EXPECT_NEAR(rep["evaluation"]["ate_m"]["rmse"].get<double>(), t.ate.rmse, 1e-6);
+  }
   EXPECT_EQ(rep["gaps"].get<int>(), 1);
   EXPECT_EQ(rep["scan_status"][3].get<std::string>(), "failed");
   EXPECT_NE(rep["scan_problems"]["3"]["reason"].get<std::string>().find("1 points"), std::string::npos);
