@@ -60,7 +60,7 @@ struct FusionConfig {
   /// Slide hypotheses refined, the best by their fit before refinement (0 = all). Priors are always
   /// refined. The screening fit is of each seed polished first (slide.polish_iterations, as slide
   /// verification does): unpolished, true hall seeds 42-97 cm off ranked 3rd-5th (fit 0.01-0.07 at the
-  /// 3 cm scale, noise), and all 8 had to be refined. Measured (session 5, pairs under 10 cm): all 8
+  /// 3 cm scale, noise), and all 8 had to be refined. Measured at 8ee5b31, 2026-12-16 (pairs under 10 cm): all 8
   /// unpolished / best 4 polished: hall 19 / 19 of 22, tunnel seeds 1 and 2 21 / 21, mine 20 / 20;
   /// best 3 polished: hall 18. Best 4 saves a third of the refinement (150k pair 349 -> 236 ms).
   int refine_hypotheses = 4;

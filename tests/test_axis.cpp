@@ -855,7 +855,7 @@ TEST_P(Detector, SimulatedJunctionScansFollowTheMainTunnel) {
     std::printf("JUNCTION %s scan %zu max_near %.3f into_side %.2f side %zu/%zu main %zu/%zu L %.1f\n",
                 method_name(GetParam()), js.index, max_near, into_side, side_marked, side, main_marked, main,
                 r.axis.length());
-    // spline is 32-33 cm off near the junction on scans 7 and 8 (36-37 cm before session 3, at its first
+    // spline is 32-33 cm off near the junction on scans 7 and 8 (36-37 cm before 7d196a8, at its first
     // point beside the sensor, where the ceiling is not seen; docs/axis.md, "Known shortfalls"): held to
     // 40 cm.
     EXPECT_LE(max_near, GetParam() == AxisMethod::spline ? 0.40 : 0.30) << "scan " << js.index;

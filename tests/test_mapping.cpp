@@ -520,7 +520,7 @@ TEST(UpAndBackTunnel, TurnaroundIsMappedAgainstGroundTruth) {
 }
 
 // The demo's sequence (`slidemap simulate tunnel` defaults: 23 scans up and back, seed 1), mapped as
-// `slidemap demo` maps it. Session 5 nearly shipped a verification change that left the pairs' own
+// `slidemap demo` maps it. A verification change once nearly shipped that left the pairs' own
 // figures unchanged but broke this map (pair 17 -> 18 of the way back refused its refinement, the
 // mapper took a look-back edge 5 m off: ATE 2.7 m); this holds the whole chain to the ground truth.
 TEST(UpAndBackTunnel, DemoSequenceMapsAgainstGroundTruth) {
