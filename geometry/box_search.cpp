@@ -32,7 +32,8 @@ using Rectangle = CGAL::Kd_tree_rectangle<float, Traits::Dimension>;
 // most of the build: a 68k-point scan's tree builds in 8.0 / 4.7 / 4.1 / 3.4 ms with 32 / 256 / 512 /
 // 1024 points per leaf, and its slide images (build included) take 19.4 / 16.4 / 15.9 / 15.7 ms
 // (measured at d3e6ccf, 2026-12-17, one core, best of 9); at 99b2048, 2026-12-18, 13.0 / 12.6 / 12.3 ms
-// with 256 / 512 / 1024 (medians of 9, one core); the axis's slices, a coarser cloud, 27.3 ms with 256 and 1024 alike.
+// with 256 / 512 / 1024 (medians of 9, one core); the axis's slices, a coarser cloud, 27.3 ms with
+// 256 and 1024 alike.
 constexpr unsigned kBucketSize = 1024;
 
 /// CGAL fuzzy query object for an oriented box.
