@@ -60,13 +60,13 @@ json hypotheses_json(const std::vector<WeightedHypothesis>& hs) {
 json edge_json(const EdgeRecord& e) {
   return {{"base", e.base},           {"scan", e.scan},
           {"loop", e.loop},           {"method", e.method},
-          {"status", e.status},       {"message", e.message},
+          {"status", e.status},       {"message", io::valid_utf8(e.message)},
           {"registered", e.registered}, {"used", e.used},
           {"confidence", e.confidence}, {"quality", e.quality},
           {"icp_rmse_m", e.icp_rmse_m}, {"degenerate_along_axis", e.degenerate_along_axis},
           {"weak_direction", e.weak_direction}, {"time_ms", {{"axis", e.axis_ms}, {"total", e.total_ms}}},
           {"T_base_scan", matrix_json(e.T_base_scan)}, {"hypotheses", hypotheses_json(e.hypotheses)},
-          {"hypothesis_used", e.hypothesis_used}, {"decision", e.decision}};
+          {"hypothesis_used", e.hypothesis_used}, {"decision", io::valid_utf8(e.decision)}};
 }
 
 EdgeRecord edge_from_json(const json& j, const std::string& subject) {
@@ -403,9 +403,11 @@ MapRunSummary run_map(const MapRunOptions& o) {
   json report;
   report["slidemap_version"] = SLIDEMAP_VERSION;
   report["scans"] = n;
-  report["files"] = summary.files;
+  json files = json::array();
+  for (const auto& f : summary.files) files.push_back(io::valid_utf8(f));
+  report["files"] = files;
   json ignored = json::array();
-  for (const auto& f : summary.ignored) ignored.push_back({{"path", f.path}, {"reason", f.reason}});
+  for (const auto& f : summary.ignored) ignored.push_back({{"path", io::valid_utf8(f.path)}, {"reason", io::valid_utf8(f.reason)}});
   report["ignored_inputs"] = ignored;
   report["method"] = o.method;
   report["last_k"] = o.last_k;
@@ -416,7 +418,7 @@ MapRunSummary run_map(const MapRunOptions& o) {
   report["scan_status"] = r.scan_status;
   json reasons = json::object();
   for (std::size_t i = 0; i < n; ++i)
-    if (!r.scan_reason[i].empty()) reasons[std::to_string(i)] = {{"file", io::valid_utf8(summary.files[i])}, {"status", r.scan_status[i]}, {"reason", r.scan_reason[i]}};
+    if (!r.scan_reason[i].empty()) reasons[std::to_string(i)] = {{"file", io::valid_utf8(summary.files[i])}, {"status", r.scan_status[i]}, {"reason", io::valid_utf8(r.scan_reason[i])}};
   report["scan_problems"] = reasons;
   std::size_t unplaced = 0, failed = 0, weak = 0, rejected = 0;
   for (const auto& s : r.scan_status) unplaced += s == "unplaced", failed += s == "failed", weak += s == "weak";

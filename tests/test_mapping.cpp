@@ -636,8 +636,10 @@ TEST_F(SimulatedTunnel, ResumeAfterKillGivesTheSamePoses) {
 TEST_F(SimulatedTunnel, BadScanIsAGapAndTheMapGoesOn) {
   const fs::path in = temp_dir("gap_in"), out = temp_dir("gap_out");
   const auto files = scans();
-  for (const auto& f : files) fs::copy_file(f, in / fs::path(f).filename());
-  const fs::path bad = in / fs::path(files[3]).filename();
+  // The bad scan's name is not UTF-8 either: the report and the checkpoint must stay valid JSON.
+  for (std::size_t i = 0; i < files.size(); ++i)
+    if (i != 3) fs::copy_file(files[i], in / fs::path(files[i]).filename());
+  const fs::path bad = in / "scan_003_\xff.pcd";
   PointCloud one;
   one.points = {{1.0f, 2.0f, 3.0f}};
   io::write_cloud(bad.string(), one);
@@ -645,7 +647,7 @@ TEST_F(SimulatedTunnel, BadScanIsAGapAndTheMapGoesOn) {
   int code = 0;
   std::string log = run(bin + " map " + in.string() + " --out " + out.string(), &code);
   EXPECT_EQ(code, 1) << log;
-  EXPECT_NE(log.find(bad.filename().string()), std::string::npos) << log;
+  EXPECT_NE(log.find("scan_003_"), std::string::npos) << log;
   EXPECT_NE(log.find("--allow-gaps"), std::string::npos) << log;
   EXPECT_TRUE(fs::exists(out / "manifest.json"));
   log = run(bin + " map " + in.string() + " --out " + out.string() + " --allow-gaps --gt " + (fs::path(dir_) / "poses_kitti.txt").string(), &code);
