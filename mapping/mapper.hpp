@@ -76,8 +76,9 @@ struct MapConfig {
   /// add more wrong votes than right ones; more look-back comes from `weak_lookback`.
   int last_k = 1;
   IcpInit icp_init = IcpInit::Identity;
-  /// When no pair of the last k registers with status "ok", register to up to this many earlier scans
-  /// too (a turnaround: the scans before it looked the other way and barely overlap).
+  /// When no pair of the last k registers clearly (status "ok" at no less than
+  /// weights.relative_quality times the sequence's typical "ok" quality), register to up to this many
+  /// earlier scans too (a turnaround: the scans before it looked the other way and barely overlap).
   int weak_lookback = 2;
   /// Fusion methods also verify the placement's prediction (the previous motion repeated) as one
   /// more hypothesis beside their own sources: it settles pairs the scans alone leave ambiguous.
