@@ -13,7 +13,6 @@
 #ifdef __GLIBC__
 #include <malloc.h>
 #endif
-#include "apps/huge_page_heap.hpp"
 
 int main(int argc, char** argv) {
 #ifdef __GLIBC__
@@ -23,7 +22,6 @@ int main(int argc, char** argv) {
   mallopt(M_MMAP_THRESHOLD, 256 << 20);
   mallopt(M_TRIM_THRESHOLD, 512 << 20);
 #endif
-  const slidemap::app::HugePageHeap huge_page_heap;
   using namespace slidemap::app;
   CLI::App root{"slidemap: map tunnels from 3D laser scans by slide image registration"};
   root.set_version_flag("--version", std::string("slidemap ") + SLIDEMAP_VERSION);

@@ -11,7 +11,6 @@
 #include <vector>
 
 #include "geometry/error.hpp"
-#include "geometry/scratch_buffer.hpp"
 
 namespace slidemap {
 
@@ -26,14 +25,14 @@ PointCloud downsample_keyed(const PointCloud& cloud, const VoxelGridConfig& conf
   // Keys in mixed radix (lexicographic in x, y, z like the 21-bit packing), sorted by a stable LSD radix
   // sort on the bits the span needs: the same order as sorting (key, index) pairs, 3-5x faster.
   // Plain storage, not value-initialised: every entry is written before it is read (zeroing the two
-  // buffers first, and growing the output, took a 150k-point scan 22.7 instead of 17 ms); on huge pages
-  // (scratch_buffer): 10.6 -> 7.6 ms for the scan's thinning on one core.
+  // buffers first, and growing the output, took a 150k-point scan 22.7 instead of 17 ms).
   struct Keyed {
     Key first;
     std::uint32_t second;
   };
   const std::size_t n_points = cloud.size();
-  const auto keyed_buf = scratch_buffer<Keyed>(n_points), tmp_buf = scratch_buffer<Keyed>(n_points);
+  const auto keyed_buf = std::make_unique_for_overwrite<Keyed[]>(n_points);
+  const auto tmp_buf = std::make_unique_for_overwrite<Keyed[]>(n_points);
   Keyed* keyed = keyed_buf.get();
   Key max_key = 0;
   for (std::size_t i = 0; i < n_points; ++i) {

@@ -13,7 +13,6 @@
 
 #include "geometry/box_search.hpp"
 #include "geometry/error.hpp"
-#include "geometry/scratch_buffer.hpp"
 #include "geometry/knn_search.hpp"
 #include "geometry/normals.hpp"
 #include "geometry/outlier_filter.hpp"
@@ -43,18 +42,6 @@ Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
 }
 
 }  // namespace
-
-TEST(ScratchBuffer, HoldsWhatIsWrittenAndAlignsLargeBuffersToHugePages) {
-  for (std::size_t n : {std::size_t{0}, std::size_t{10}, std::size_t{300000}, std::size_t{1000000}}) {
-    ScratchBuffer<std::uint64_t> b = scratch_buffer<std::uint64_t>(n);
-    ASSERT_NE(b.get(), nullptr);
-    for (std::size_t i = 0; i < n; ++i) b[i] = 3 * i + 1;
-    for (std::size_t i = 0; i < n; i += 997) ASSERT_EQ(b[i], 3 * i + 1);
-    if (n * sizeof(std::uint64_t) >= (std::size_t{1} << 20)) {
-      EXPECT_EQ(reinterpret_cast<std::uintptr_t>(b.get()) % (std::size_t{2} << 20), 0u) << n;
-    }
-  }
-}
 
 TEST(PointCloud, CentroidAndCovarianceOfKnownPoints) {
   PointCloud c;
