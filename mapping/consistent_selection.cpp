@@ -37,13 +37,6 @@ double agreeing_weight(const CandidateEdge& e, const Eigen::Isometry3d& T_base, 
   return w;
 }
 
-// Where a scan no pair placed goes: the previous relative motion repeated (the identity for scan 1).
-Eigen::Isometry3d repeat_motion(const std::vector<Eigen::Isometry3d>& T) {
-  const std::size_t i = T.size();
-  if (i < 2) return T.back();
-  return T[i - 1] * (T[i - 2].inverse() * T[i - 1]);
-}
-
 // The candidate placements of the next scan under the partial placement T: every hypothesis's
 // position, scored by every edge's agreement, the best `branches` that differ from each other.
 std::vector<Candidate> candidates_for(const std::vector<Eigen::Isometry3d>& T, const std::vector<CandidateEdge>& edges,
@@ -64,7 +57,7 @@ std::vector<Candidate> candidates_for(const std::vector<Eigen::Isometry3d>& T, c
   }
   // Every edge into the scan may be wrong: the scan unplaced stays an option (support 0), so that
   // later scans' pairs can still prefer it.
-  kept.push_back({repeat_motion(T), 0.0, 0.0, false});
+  kept.push_back({repeat_last_motion(T), 0.0, 0.0, false});
   return kept;
 }
 
@@ -97,6 +90,12 @@ void place_from_later_scans(std::vector<Eigen::Isometry3d>& T, std::vector<bool>
 }
 
 }  // namespace
+
+Eigen::Isometry3d repeat_last_motion(const std::vector<Eigen::Isometry3d>& T) {
+  const std::size_t i = T.size();
+  if (i < 2) return T.back();
+  return T[i - 1] * (T[i - 2].inverse() * T[i - 1]);
+}
 
 bool placements_agree(const Eigen::Isometry3d& T_a, const Eigen::Isometry3d& T_b, const SelectionConfig& c) {
   if ((T_a.translation() - T_b.translation()).norm() > c.tolerance_m) return false;

@@ -57,6 +57,10 @@ struct SelectionResult {
   double score = 0.0;                      ///< total weight of the consistent hypotheses
 };
 
+/// Where scan T.size() goes when nothing places it: the previous relative motion repeated (the last
+/// pose itself after a single scan).
+Eigen::Isometry3d repeat_last_motion(const std::vector<Eigen::Isometry3d>& T);
+
 /// Whether T_a and T_b agree within the config's tolerance.
 bool placements_agree(const Eigen::Isometry3d& T_a, const Eigen::Isometry3d& T_b, const SelectionConfig& config);
 

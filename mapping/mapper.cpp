@@ -95,10 +95,10 @@ double median_of(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-// The pose of scan i.size() when nothing places it: the previous relative motion repeated.
-Eigen::Isometry3d predict_next(const std::vector<Eigen::Isometry3d>& T) {
-  if (T.size() < 2) return T.back();
-  return T[T.size() - 1] * (T[T.size() - 2].inverse() * T[T.size() - 1]);
+// Whether an "ok" pair verifies as well as the sequence's "ok" pairs typically do (EdgeWeights::
+// relative_quality); below that it counts as flagged.
+bool clearly_ok(const EdgeRecord& e, const EdgeWeights& w, double typical_ok_quality) {
+  return e.status == "ok" && e.quality >= w.relative_quality * typical_ok_quality;
 }
 
 // The pair as the selection weighs it (EdgeWeights): its status's weight for the answer (an "ok"
@@ -107,8 +107,7 @@ Eigen::Isometry3d predict_next(const std::vector<Eigen::Isometry3d>& T) {
 // separation_decay per stop beyond the first.
 CandidateEdge candidate_of(const EdgeRecord& e, const EdgeWeights& w, double typical_ok_quality) {
   CandidateEdge c{e.base, e.scan, e.hypotheses};
-  const bool weak_ok = e.status == "ok" && e.quality < w.relative_quality * typical_ok_quality;
-  const double status_w = e.status == "ok" && !weak_ok ? 1.0 : e.status == "ambiguous" ? w.ambiguous : w.flagged;
+  const double status_w = clearly_ok(e, w, typical_ok_quality) ? 1.0 : e.status == "ambiguous" ? w.ambiguous : w.flagged;
   const double decay = std::pow(w.separation_decay, static_cast<double>(e.scan - e.base - 1));
   for (std::size_t h = 0; h < c.hypotheses.size(); ++h)
     c.hypotheses[h].weight *= status_w * decay * (h > 0 && e.status == "ok" ? w.alternative : 1.0);
@@ -250,7 +249,7 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
   std::vector<double> ok_quality;        // verification qualities of the "ok" pairs so far
   for (std::size_t i = 1; i < n; ++i) {
     const std::vector<Eigen::Isometry3d>& placed = selector.best();
-    const Eigen::Isometry3d pred = predict_next(placed);
+    const Eigen::Isometry3d pred = repeat_last_motion(placed);
     std::vector<CandidateEdge> into;
     bool any_ok = false;
     for (std::size_t j = i; j-- > i - std::min(i, lookback_max);) {
@@ -264,7 +263,7 @@ MapResult build_map(std::size_t n, const ScanLoader& load, const MapConfig& conf
         init = T_j_pred;
       const EdgeRecord& e = run_pair(j, i, false, config.method, init, MapProgress{"pairs", ++done, total_pairs, nullptr, false});
       const double typical = median_of(ok_quality);
-      any_ok = any_ok || (e.status == "ok" && !e.hypotheses.empty() && e.quality >= weights.relative_quality * typical);
+      any_ok = any_ok || (!e.hypotheses.empty() && clearly_ok(e, weights, typical));
       sequential.push_back(out.edges.size() - 1);
       into.push_back(candidate_of(e, weights, typical));
       if (e.status == "ok") ok_quality.push_back(e.quality);
